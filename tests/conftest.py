@@ -1,0 +1,27 @@
+"""Shared fixtures: the real data root (required in CI, skipped locally when absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def data_root() -> Path:
+    """The folder ``UPTOR_SIM_DATA`` points at; a missing folder fails under ``UPTOR_SIM_REQUIRE_DATA=1`` (CI)."""
+    root = os.environ.get("UPTOR_SIM_DATA", "")
+    path = Path(root) if root else None
+    if path is None or not (path / "cmu").is_dir():
+        message = f"real data not found: UPTOR_SIM_DATA={root!r} has no cmu/ folder"
+        if os.environ.get("UPTOR_SIM_REQUIRE_DATA") == "1":
+            pytest.fail(message)
+        pytest.skip(message)
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keep the clip cache of every test inside the test's temporary folder tree."""
+    monkeypatch.setenv("UPTOR_SIM_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))

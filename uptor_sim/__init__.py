@@ -1,0 +1,69 @@
+"""uptor_sim: a testbed for human-aware robot navigation around replayed, full-body human motion.
+
+The public API is listed in ``__all__``; each name is imported on first use so that
+``import uptor_sim`` stays cheap (no torch or MuJoCo until they are needed).
+Importing the package registers the Gymnasium environment ``uptor_sim/HumanNav-v0``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+_PUBLIC: dict[str, str] = {
+    # errors
+    "UptorSimError": "uptor_sim.errors",
+    "DataFormatError": "uptor_sim.errors",
+    "ScenarioError": "uptor_sim.errors",
+    "CheckpointError": "uptor_sim.errors",
+    "DataNotFoundError": "uptor_sim.errors",
+    # skeletons and motion data
+    "Skeleton": "uptor_sim.skeletons",
+    "get_skeleton": "uptor_sim.skeletons",
+    "joint_map": "uptor_sim.skeletons",
+    "MotionClip": "uptor_sim.motion.clip",
+    "ClipMeta": "uptor_sim.motion.clip",
+    "load_clip": "uptor_sim.motion.io",
+    "save_darko": "uptor_sim.motion.darko",
+    "load_tracks": "uptor_sim.motion.eth_ucy",
+    "data_root": "uptor_sim.motion.sources",
+    "catalog": "uptor_sim.motion.sources",
+    # forecasting
+    "History": "uptor_sim.forecast.predictor",
+    "Forecast": "uptor_sim.forecast.predictor",
+    "Predictor": "uptor_sim.forecast.predictor",
+    "load_predictor": "uptor_sim.forecast.predictor",
+    # simulation
+    "Scenario": "uptor_sim.sim.scenario",
+    "load_scenario": "uptor_sim.sim.scenario",
+    "HumanNavEnv": "uptor_sim.envs.nav",
+}
+
+__all__ = ["__version__", *_PUBLIC]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'uptor_sim' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+def _register_envs() -> None:
+    """Register ``uptor_sim/HumanNav-v0`` with Gymnasium (entry point imported lazily by gymnasium.make)."""
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover - gymnasium is a declared dependency
+        return
+    if "uptor_sim/HumanNav-v0" not in gymnasium.registry:
+        gymnasium.register(id="uptor_sim/HumanNav-v0", entry_point="uptor_sim.envs.nav:HumanNavEnv")
+
+
+_register_envs()

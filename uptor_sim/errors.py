@@ -1,0 +1,23 @@
+"""The project's exception hierarchy: every bad input raises one of these."""
+
+from __future__ import annotations
+
+
+class UptorSimError(Exception):
+    """Base class of every error raised on purpose by uptor_sim."""
+
+
+class DataFormatError(UptorSimError, ValueError):
+    """A data file or array is malformed; the message names the file, the line or key, and what was wrong."""
+
+
+class ScenarioError(UptorSimError, ValueError):
+    """A scenario file or object is invalid; the message names the field path and the problem."""
+
+
+class CheckpointError(UptorSimError, ValueError):
+    """A model checkpoint is corrupt or does not match the requested skeleton or protocol."""
+
+
+class DataNotFoundError(UptorSimError, FileNotFoundError):
+    """The data root or a file inside it is missing; the message says how to point at or fetch the data."""
