@@ -249,22 +249,23 @@ def _rotation_channels(motion: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rotate_columns(rot: np.ndarray, axis: int, cos: np.ndarray, sin: np.ndarray) -> None:
-    """In place, ``rot <- rot @ R_axis(angle)``: a principal-axis rotation only mixes two columns."""
+    """In place, ``rot <- rot @ R_axis(angle)`` for ``rot [n, 3, 3, T]``: only two columns change."""
     j, k = (axis + 1) % 3, (axis + 2) % 3
-    col_j, col_k = rot[..., j].copy(), rot[..., k]
-    rot[..., j] = cos * col_j + sin * col_k
-    rot[..., k] = cos * col_k - sin * col_j
+    col_j, col_k = rot[:, :, j].copy(), rot[:, :, k]
+    rot[:, :, j] = cos * col_j + sin * col_k
+    rot[:, :, k] = cos * col_k - sin * col_j
 
 
-def _local_translations(motion: BvhMotion) -> np.ndarray:
-    """``[T, N, 3]`` local translation: the OFFSET, with each position channel replacing its axis."""
+def _local_translations(motion: BvhMotion, values_t: np.ndarray) -> np.ndarray:
+    """``[N, 3, T]`` local translation: the OFFSET, with each position channel replacing its axis."""
     nodes = motion.joints
-    translation = np.repeat(np.asarray([n.offset for n in nodes], dtype=np.float64)[None], len(motion.values), 0)
+    offsets = np.asarray([n.offset for n in nodes], dtype=np.float64)
+    translation = np.repeat(offsets[:, :, None], values_t.shape[1], axis=2)
     col = 0
     for n, node in enumerate(nodes):
         for name in node.channels:
             if name.endswith("position"):
-                translation[:, n, _AXES[name[0]]] = motion.values[:, col]
+                translation[n, _AXES[name[0]]] = values_t[col]
             col += 1
     return translation
 
@@ -272,37 +273,40 @@ def _local_translations(motion: BvhMotion) -> np.ndarray:
 def forward_kinematics(motion: BvhMotion) -> np.ndarray:
     """Global positions ``[T, N, 3]`` of every node (End Sites included), in the file's units and axes.
 
-    One batched step per tree depth: a node's rotation is its parent's, right-multiplied by the
-    elementary rotations of its channels in their order (each a two-column update, no 3x3 products).
+    One batched step per tree depth, with time as the contiguous last axis: a node's rotation is its
+    parent's right-multiplied by the elementary rotations of its channels in order (two-column updates).
     """
     parents = np.asarray([n.parent for n in motion.joints])
     depth = np.zeros(len(parents), dtype=np.int64)
     for n, p in enumerate(parents):
         depth[n] = depth[p] + 1 if p >= 0 else 0
+    values_t = np.ascontiguousarray(motion.values.T)
     columns, axes = _rotation_channels(motion)
-    angles = np.deg2rad(motion.values[:, np.maximum(columns, 0)]) * (columns >= 0)  # [T, N, slots]
-    cos, sin = np.cos(angles)[..., None], np.sin(angles)[..., None]
-    translation = _local_translations(motion)
-    num_frames, num_nodes = translation.shape[:2]
-    rot = np.empty((num_frames, num_nodes, 3, 3))
-    pos = np.empty((num_frames, num_nodes, 3))
+    angles = np.deg2rad(values_t[np.maximum(columns, 0)]) * (columns >= 0)[..., None]  # [N, slots, T]
+    cos, sin = np.cos(angles), np.sin(angles)
+    translation = _local_translations(motion, values_t)
+    num_nodes, _, num_frames = translation.shape
+    rot = np.empty((num_nodes, 3, 3, num_frames))
+    pos = np.empty((num_nodes, 3, num_frames))
     for level in range(int(depth.max()) + 1):
         nodes = np.flatnonzero(depth == level)
         if level == 0:
-            level_rot = np.broadcast_to(np.eye(3), (num_frames, nodes.size, 3, 3)).copy()
-            level_pos = translation[:, nodes]
+            level_rot = np.broadcast_to(np.eye(3)[None, :, :, None], (nodes.size, 3, 3, num_frames)).copy()
+            level_pos = translation[nodes]
         else:
-            level_rot = rot[:, parents[nodes]]
-            level_pos = pos[:, parents[nodes]] + np.einsum("tnij,tnj->tni", level_rot, translation[:, nodes])
+            level_rot = rot[parents[nodes]]
+            level_pos = pos[parents[nodes]] + np.einsum("nikt,nkt->nit", level_rot, translation[nodes])
         for slot in range(columns.shape[1]):
             for axis in range(3):
                 sel = np.flatnonzero((columns[nodes, slot] >= 0) & (axes[nodes, slot] == axis))
-                if sel.size:
-                    chunk = level_rot[:, sel]
-                    _rotate_columns(chunk, axis, cos[:, nodes[sel], slot], sin[:, nodes[sel], slot])
-                    level_rot[:, sel] = chunk
-        rot[:, nodes], pos[:, nodes] = level_rot, level_pos
-    return pos
+                if sel.size == nodes.size:
+                    _rotate_columns(level_rot, axis, cos[nodes, slot, None], sin[nodes, slot, None])
+                elif sel.size:
+                    chunk = level_rot[sel]
+                    _rotate_columns(chunk, axis, cos[nodes[sel], slot, None], sin[nodes[sel], slot, None])
+                    level_rot[sel] = chunk
+        rot[nodes], pos[nodes] = level_rot, level_pos
+    return pos.transpose(2, 0, 1)
 
 
 # --- BVH file -> MotionClip -----------------------------------------------------------------------
