@@ -1,0 +1,196 @@
+"""The CMU downloader against a loopback HTTP server: layout, resume, checksums, skipping, errors."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import pytest
+
+from uptor_sim.cli import main
+from uptor_sim.errors import UptorSimError
+from uptor_sim.motion.sources import catalog, fetch
+
+TRIALS = {(7, 1): "walk", (7, 2): "walk", (9, 1): "run", (9, 12): "navigate - walk forward, backward, sideways"}
+
+
+def _bvh_text(subject: int, trial: int) -> bytes:
+    """A small BVH file whose motion rows differ per trial (a few kB, so resumes cut through real content)."""
+    rows = "\n".join(" ".join(f"{subject + trial + 0.01 * (f + c):.2f}" for c in range(9)) for f in range(60))
+    header = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition"
+    header += " Zrotation Yrotation Xrotation\n  JOINT Spine\n  {\n    OFFSET 0 5 0\n    CHANNELS 3 Zrotation"
+    header += " Yrotation Xrotation\n    End Site\n    {\n      OFFSET 0 5 0\n    }\n  }\n}\n"
+    return f"{header}MOTION\nFrames: 60\nFrame Time: .0083333\n{rows}\n".encode()
+
+
+@dataclass
+class Server:
+    """A loopback server over ``folder`` that honours ``Range: bytes=N-`` and logs every request."""
+
+    folder: Path
+    url: str = ""
+    honour_range: bool = True
+    requests: list[tuple[str, str | None]] = field(default_factory=list)
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[Server]:
+    remote = tmp_path / "remote"
+    for (subject, trial), _ in TRIALS.items():
+        path = remote / f"{subject:03d}" / f"{subject:02d}_{trial:02d}.bvh"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(_bvh_text(subject, trial))
+    index = "Subject #7 (walk)\n\n" + "".join(f"{s:02d}_{t:02d}\t{d}\n" for (s, t), d in TRIALS.items())
+    (remote / "index.txt").write_text(index)
+    state = Server(remote)
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            state.requests.append((self.path, self.headers.get("Range")))
+            path = state.folder / self.path.lstrip("/")
+            if not path.is_file():
+                self.send_error(404, "Not Found")
+                return
+            body = path.read_bytes()
+            start = int(self.headers.get("Range", "bytes=0-")[6:].rstrip("-")) if state.honour_range else 0
+            if start >= len(body) and start:
+                self.send_error(416, "Range Not Satisfiable")
+                return
+            self.send_response(206 if start else 200)
+            if start:
+                self.send_header("Content-Range", f"bytes {start}-{len(body) - 1}/{len(body)}")
+            self.send_header("Content-Length", str(len(body) - start))
+            self.end_headers()
+            self.wfile.write(body[start:])
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    yield state
+    httpd.shutdown()
+    httpd.server_close()
+    thread.join()
+
+
+def _local_index(root: Path, trials: dict[tuple[int, int], str]) -> None:
+    (root / "cmu").mkdir(parents=True, exist_ok=True)
+    rows = "".join(f'{s},{t},"{d}",120\n' for (s, t), d in trials.items())
+    (root / "cmu" / "index.csv").write_text("subject,trial,description,fps\n" + rows)
+
+
+def _bvh_requests(server: Server) -> list[tuple[str, str | None]]:
+    return [r for r in server.requests if r[0].endswith(".bvh")]
+
+
+def test_fetch_writes_the_layout_and_a_checksum_manifest(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    _local_index(root, TRIALS)
+    paths = fetch("cmu", [7, 9], root=root, base_url=server.url, progress=False)
+    names = ["07/07_01.bvh", "07/07_02.bvh", "09/09_01.bvh", "09/09_12.bvh"]
+    assert paths == [root / "cmu" / "bvh" / n for n in names]
+    for (subject, trial), path in zip(TRIALS, paths, strict=True):
+        assert path.read_bytes() == _bvh_text(subject, trial)
+    manifest = json.loads((root / "cmu" / "manifest.json").read_text())["files"]
+    assert sorted(manifest) == [f"bvh/{n}" for n in names]
+    record = manifest["bvh/09/09_12.bvh"]
+    assert record["sha256"] == hashlib.sha256(_bvh_text(9, 12)).hexdigest()
+    assert record["bytes"] == len(_bvh_text(9, 12)) and record["url"] == f"{server.url}/009/09_12.bvh"
+    assert not list(root.rglob("*.part"))
+    entries = catalog("cmu", root=root)
+    assert [e.clip_id for e in entries] == ["cmu:07_01", "cmu:07_02", "cmu:09_01", "cmu:09_12"]
+
+
+def test_rerun_skips_complete_files_and_replaces_changed_ones(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    _local_index(root, TRIALS)
+    fetch("cmu", [7, 9], root=root, base_url=server.url, progress=False)
+    server.requests.clear()
+    fetch("cmu", [7, 9], root=root, base_url=server.url, progress=False)
+    assert _bvh_requests(server) == []
+    tampered = root / "cmu" / "bvh" / "07" / "07_02.bvh"
+    tampered.write_bytes(b"HIERARCHY\ncorrupt")
+    fetch("cmu", [7], root=root, base_url=server.url, progress=False)
+    assert _bvh_requests(server) == [("/007/07_02.bvh", None)]
+    assert tampered.read_bytes() == _bvh_text(7, 2)
+
+
+def test_partial_download_is_resumed_with_a_range_request(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    _local_index(root, {(7, 1): "walk"})
+    full = _bvh_text(7, 1)
+    part = root / "cmu" / "bvh" / "07" / "07_01.bvh.part"
+    part.parent.mkdir(parents=True)
+    part.write_bytes(full[: len(full) // 2])
+    (path,) = fetch("cmu", [7], root=root, base_url=server.url, progress=False)
+    assert _bvh_requests(server) == [("/007/07_01.bvh", f"bytes={len(full) // 2}-")]
+    assert path.read_bytes() == full and not part.exists()
+    manifest = json.loads((root / "cmu" / "manifest.json").read_text())["files"]
+    assert manifest["bvh/07/07_01.bvh"]["sha256"] == hashlib.sha256(full).hexdigest()
+
+
+@pytest.mark.parametrize("honour_range", [True, False])
+def test_stale_or_unresumable_part_is_downloaded_again(tmp_path: Path, server: Server, honour_range: bool) -> None:
+    root = tmp_path / "data"
+    _local_index(root, {(7, 1): "walk"})
+    full = _bvh_text(7, 1)
+    part = root / "cmu" / "bvh" / "07" / "07_01.bvh.part"
+    part.parent.mkdir(parents=True)
+    part.write_bytes(b"x" * (len(full) + 10) if honour_range else b"x" * 100)
+    server.honour_range = honour_range
+    (path,) = fetch("cmu", [7], root=root, base_url=server.url, progress=False)
+    assert path.read_bytes() == full
+
+
+def test_missing_remote_file_raises_naming_the_url(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    _local_index(root, {(7, 1): "walk", (7, 3): "walk"})
+    with pytest.raises(UptorSimError, match=rf"{server.url}/007/07_03\.bvh: HTTP 404"):
+        fetch("cmu", [7], root=root, base_url=server.url, progress=False)
+    assert (root / "cmu" / "bvh" / "07" / "07_01.bvh").is_file()
+
+
+def test_unknown_subject_and_source_are_refused(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    _local_index(root, TRIALS)
+    with pytest.raises(UptorSimError, match=r"no trials listed for subject\(s\) \[8\]"):
+        fetch("cmu", [7, 8], root=root, base_url=server.url, progress=False)
+    with pytest.raises(UptorSimError, match="only 'cmu' can be fetched"):
+        fetch("bandai", [1], root=root, base_url=server.url, progress=False)
+
+
+def test_without_index_csv_the_text_index_is_fetched(tmp_path: Path, server: Server) -> None:
+    root = tmp_path / "data"
+    template = server.url + "/{subject:03d}/{name}"
+    paths = fetch("cmu", [9], root=root, base_url=template, index_url=f"{server.url}/index.txt", progress=False)
+    assert [p.name for p in paths] == ["09_01.bvh", "09_12.bvh"]
+    entries = catalog("cmu", root=root)
+    assert [(e.clip_id, e.activity, e.fps) for e in entries] == [
+        ("cmu:09_01", "run", None),
+        ("cmu:09_12", "navigate", None),
+    ]
+    assert len(catalog("cmu", root=root, include_missing=True)) == len(TRIALS)
+
+
+def test_cli_fetch(tmp_path: Path, server: Server, capsys: pytest.CaptureFixture[str]) -> None:
+    root = tmp_path / "data"
+    _local_index(root, TRIALS)
+    argv = ["data", "fetch", "cmu", "--subjects", "7,9", "--root", str(root), "--base-url", server.url]
+    assert main([*argv, "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert f"4 CMU trials of subjects 7,9 in {root / 'cmu' / 'bvh'}" in out
+    assert "manifest.json" in out and f"UPTOR_SIM_DATA={root}" in out
+    assert main(["data", "fetch", "cmu", "--subjects", "7", "--root", str(root), "--base-url", server.url + "/x"]) == 0
+    with pytest.raises(SystemExit):
+        main(["data", "fetch", "cmu", "--subjects", "seven"])
+    (root / "cmu" / "bvh" / "07" / "07_01.bvh").write_bytes(b"changed")
+    assert main(["data", "fetch", "cmu", "--subjects", "7", "--root", str(root), "--base-url", server.url + "/x"]) == 2
+    assert f"{server.url}/x/007/07_01.bvh: HTTP 404" in capsys.readouterr().err

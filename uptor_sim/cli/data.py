@@ -1,0 +1,322 @@
+"""``uptor-sim data info|list|export-darko|fetch`` and ``uptor-sim bench data``: look at, list, convert, get data."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uptor_sim.errors import DataNotFoundError, UptorSimError
+from uptor_sim.motion import sources
+from uptor_sim.motion.clip import MotionClip
+
+PEAK_WINDOW_S = 0.25
+TEXT_TARGET_S = 3.0
+CACHE_TARGET_S = 0.3
+
+
+def register(commands: Any, bench: Any) -> None:
+    data = commands.add_parser("data", help="inspect, list, export and fetch motion data")
+    actions = data.add_subparsers(dest="data_command", required=True, metavar="ACTION")
+
+    info = actions.add_parser("info", help="skeleton, frames, rate, distance, speed and pelvis height of a file")
+    info.add_argument("file", type=Path)
+    info.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
+    info.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    info.set_defaults(func=_info)
+
+    listing = actions.add_parser("list", help="the catalog of clips with activity, locomotion tag and split")
+    listing.add_argument("--source", choices=("cmu", "bandai", "all"), default="all")
+    listing.add_argument("--locomotion", action="store_true", help="only locomotion clips")
+    listing.add_argument("--split", choices=sources.SPLITS, default=None)
+    listing.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA)")
+    listing.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    listing.set_defaults(func=_list)
+
+    export = actions.add_parser("export-darko", help="write a clip as a DARKO trial (.npy + darko.yaml)")
+    export.add_argument("file", type=Path)
+    export.add_argument("out", type=Path)
+    export.add_argument("--trial", default=None, help="trial name (default: the file name without suffix)")
+    export.add_argument("--split", choices=sources.SPLITS, default=None, help="default: the clip's split")
+    export.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
+    export.set_defaults(func=_export_darko)
+
+    fetch = actions.add_parser("fetch", help="download CMU BVH trials (progress, resume, sha256 manifest)")
+    fetch.add_argument("source", choices=("cmu",))
+    fetch.add_argument("--subjects", type=_subjects, required=True, help="comma-separated subject numbers: 7,9")
+    fetch.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA or user cache)")
+    fetch.add_argument("--base-url", default=sources.DEFAULT_CMU_URL, help="mirror folder or URL template")
+    fetch.add_argument("--index-url", default=sources.DEFAULT_CMU_INDEX_URL, help="text index, if no index.csv")
+    fetch.add_argument("--no-progress", action="store_true", help="no progress bar")
+    fetch.set_defaults(func=_fetch)
+
+    bench_data = bench.add_parser("data", help="load times of every CMU BVH (text and cache) and ETH/UCY folds")
+    bench_data.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for bench_data.json")
+    bench_data.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA)")
+    bench_data.add_argument("--repeat", type=int, default=3, help="passes per measurement; the best is reported")
+    bench_data.set_defaults(func=_bench)
+
+
+def _subjects(text: str) -> list[int]:
+    try:
+        subjects = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated subject numbers such as 7,9, found {text!r}"
+        ) from None
+    if not subjects or min(subjects) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive subject numbers such as 7,9, found {text!r}")
+    return subjects
+
+
+def _load(path: Path, units_m: float | None, **options: Any) -> MotionClip:
+    from uptor_sim.motion.io import load_clip
+
+    return load_clip(path, **options, **({} if units_m is None else {"units_m": units_m}))
+
+
+# --- info ---------------------------------------------------------------------------------------
+
+
+def clip_summary(clip: MotionClip) -> dict[str, Any]:
+    """Size, rate and root motion of a clip; peak speed is the maximum of the 0.25 s average root velocity."""
+    root = clip.root_trajectory().astype(np.float64)
+    valid = clip.frame_valid
+    peak = 0.0
+    if clip.num_frames > 1:
+        window = max(1, min(clip.num_frames - 1, round(PEAK_WINDOW_S * clip.rate_hz)))
+        chord_m = np.linalg.norm(root[window:, :2] - root[:-window, :2], axis=1)
+        average = chord_m / (clip.timestamps[window:] - clip.timestamps[:-window])
+        both_valid = valid[window:] & valid[:-window]
+        peak = float(average[both_valid].max()) if both_valid.any() else 0.0
+    return {
+        "clip_id": clip.meta.clip_id,
+        "skeleton": clip.skeleton.name,
+        "joints": clip.num_joints,
+        "frames": clip.num_frames,
+        "rate_hz": clip.rate_hz,
+        "duration_s": clip.duration_s,
+        "distance_m": clip.distance_travelled_m(),
+        "mean_speed_mps": float(clip.speed()[valid].mean()) if valid.any() else 0.0,
+        "peak_speed_mps": peak,
+        "pelvis_height_m": float(np.median(root[valid, 2])) if valid.any() else 0.0,
+        "valid_fraction": float(valid.mean()) if clip.num_frames else 0.0,
+    }
+
+
+def _catalog_entry(clip_id: str) -> sources.CatalogEntry | None:
+    """The catalog row of a clip under the configured data root, if there is one."""
+    source = clip_id.partition(":")[0]
+    if source not in sources.SOURCES:
+        return None
+    try:
+        entries = sources.catalog(source, include_missing=True)
+    except DataNotFoundError:
+        return None
+    return next((e for e in entries if e.clip_id == clip_id), None)
+
+
+def _info(args: argparse.Namespace) -> int:
+    clip = _load(args.file, args.units_m)
+    summary = {"file": str(args.file), **clip_summary(clip)}
+    entry = _catalog_entry(clip.meta.clip_id)
+    if entry is not None:
+        summary.update(
+            description=entry.description, activity=entry.activity, locomotion=entry.locomotion, split=entry.split
+        )
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    tags = f"{entry.activity}{' (locomotion)' if entry.locomotion else ''}: {entry.description}" if entry else ""
+    rows = [
+        ("file", summary["file"]),
+        ("clip", summary["clip_id"] + (f", {entry.split} split" if entry else "")),
+        *([("activity", tags)] if entry else []),
+        ("skeleton", f"{summary['skeleton']} ({summary['joints']} joints)"),
+        ("frames", f"{summary['frames']}"),
+        ("rate", f"{summary['rate_hz']:.2f} Hz"),
+        ("duration", f"{summary['duration_s']:.2f} s"),
+        ("distance", f"{summary['distance_m']:.2f} m (horizontal root path)"),
+        ("mean speed", f"{summary['mean_speed_mps']:.2f} m/s (horizontal root)"),
+        ("peak speed", f"{summary['peak_speed_mps']:.2f} m/s (max of the {PEAK_WINDOW_S} s average)"),
+        ("pelvis", f"{summary['pelvis_height_m']:.2f} m (median root height)"),
+        ("valid", f"{100 * summary['valid_fraction']:.1f} % of frames"),
+    ]
+    print("\n".join(f"{name:<11} {value}" for name, value in rows))
+    return 0
+
+
+# --- list ---------------------------------------------------------------------------------------
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    widths = [max(len(str(c)) for c in column) for column in zip(header, *rows, strict=True)]
+    lines = [header, ["-" * w for w in widths], *rows]
+    return "\n".join("  ".join(str(c).ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in lines)
+
+
+def _list(args: argparse.Namespace) -> int:
+    entries = sources.catalog(args.source, locomotion_only=args.locomotion, split=args.split, root=args.root)
+    if args.json:
+        print(json.dumps([e.as_dict() for e in entries], indent=1))
+        return 0
+    rows = [
+        (e.clip_id, e.activity, "yes" if e.locomotion else "no", e.split, e.style or "-", e.description[:60])
+        for e in entries
+    ]
+    print(_table(("clip", "activity", "locomotion", "split", "style", "description"), rows))
+    tests = sum(e.split == "test" for e in entries)
+    print(f"{len(entries)} clips: {len(entries) - tests} train, {tests} test")
+    return 0
+
+
+# --- export -------------------------------------------------------------------------------------
+
+
+def _export_darko(args: argparse.Namespace) -> int:
+    from uptor_sim.motion.darko import save_darko
+
+    clip = _load(args.file, args.units_m)
+    split = args.split or sources.split_of(clip.meta.clip_id)
+    written = save_darko(clip, args.out, trial=args.trial or args.file.stem, split=split.capitalize())
+    print(f"wrote {written} ({clip.num_frames} frames, skeleton {clip.skeleton.name}, split {split})")
+    return 0
+
+
+# --- fetch --------------------------------------------------------------------------------------
+
+
+def _fetch(args: argparse.Namespace) -> int:
+    paths = sources.fetch(
+        args.source, args.subjects, root=args.root, base_url=args.base_url, index_url=args.index_url,
+        progress=not args.no_progress,
+    )  # fmt: skip
+    root = args.root.expanduser().resolve() if args.root else sources.configured_data_root()
+    print(f"{len(paths)} CMU trials of subjects {','.join(map(str, args.subjects))} in {root / 'cmu' / 'bvh'}")
+    print(f"checksums in {root / 'cmu' / 'manifest.json'}")
+    if root != sources.configured_data_root():
+        print(f"use them with: export {sources.DATA_ENV}={root}")
+    return 0
+
+
+# --- bench --------------------------------------------------------------------------------------
+
+
+@contextmanager
+def _environment(name: str, value: str) -> Iterator[None]:
+    """Set an environment variable for the duration of a block, then restore it."""
+    before = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ[name]
+        else:
+            os.environ[name] = before
+
+
+def _status(message: str) -> None:
+    print(f"bench data: {message}", file=sys.stderr, flush=True)
+
+
+def _best_of(repeat: int, task: Callable[[], Any]) -> tuple[list[float], Any]:
+    """Wall-clock seconds of ``repeat`` runs of ``task`` and the last result."""
+    seconds, result = [], None
+    for _ in range(max(1, repeat)):
+        start = time.perf_counter()
+        result = task()
+        seconds.append(time.perf_counter() - start)
+    return seconds, result
+
+
+def _bench_cmu(root: Path, repeat: int) -> dict[str, Any]:
+    files = sorted((root / "cmu" / "bvh").glob("*/*.bvh"))
+    if not files:
+        raise DataNotFoundError(f"no CMU BVH files under {root / 'cmu' / 'bvh'}; run `{sources.FETCH_HINT}`")
+    _status(f"loading {len(files)} CMU BVH files from text, {repeat} pass(es)")
+    text_runs, clips = _best_of(repeat, lambda: [_load(f, None, cache=False) for f in files])
+    frames = sum(c.num_frames for c in clips)
+    _status(f"populating a temporary cache, then loading from it, {repeat} pass(es)")
+    with tempfile.TemporaryDirectory(prefix="uptor-bench-cache-") as cache, _environment("UPTOR_SIM_CACHE", cache):
+        populate_runs, _ = _best_of(1, lambda: [_load(f, None) for f in files])
+        cache_runs, cached = _best_of(repeat, lambda: [_load(f, None) for f in files])
+    changed = [f for f, a, b in zip(files, clips, cached, strict=True) if not np.array_equal(a.joints, b.joints)]
+    if changed:
+        raise UptorSimError(f"{changed[0]}: the cached clip differs from the clip parsed from text")
+    text_s, cache_s = min(text_runs), min(cache_runs)
+    return {
+        "files": len(files),
+        "frames": frames,
+        "text_s": text_s,
+        "text_runs_s": text_runs,
+        "text_frames_per_s": frames / text_s,
+        "cache_populate_s": populate_runs[0],
+        "cache_s": cache_s,
+        "cache_runs_s": cache_runs,
+        "cache_frames_per_s": frames / cache_s,
+        "text_target_s": TEXT_TARGET_S,
+        "cache_target_s": CACHE_TARGET_S,
+        "text_meets_target": text_s <= TEXT_TARGET_S,
+        "cache_meets_target": cache_s <= CACHE_TARGET_S,
+    }
+
+
+def _bench_eth_ucy(root: Path, repeat: int) -> dict[str, Any]:
+    """Seconds to load the train, val and test tracks of every ETH/UCY fold present (malformed lines dropped)."""
+    from uptor_sim.motion.eth_ucy import FOLDS, SPLITS, load_fold
+
+    results = {}
+    _status(f"loading the ETH/UCY folds, {repeat} pass(es)")
+    for fold in (f for f in FOLDS if (root / "eth_ucy" / f).is_dir()):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            runs, tracks = _best_of(repeat, lambda fold=fold: [t for s in SPLITS for t in load_fold(root, fold, s)])
+        points = sum(len(t.timestamps) for t in tracks)
+        results[fold] = {"tracks": len(tracks), "points": points, "seconds": min(runs)}
+    return results
+
+
+def _bench(args: argparse.Namespace) -> int:
+    root = sources.data_root() if args.root is None else args.root.resolve()
+    result: dict[str, Any] = {
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+        },
+        "root": str(root),
+        "repeat": args.repeat,
+        "cmu_bvh": _bench_cmu(root, args.repeat),
+    }
+    if (root / "eth_ucy").is_dir():
+        result["eth_ucy"] = _bench_eth_ucy(root, args.repeat)
+    cmu = result["cmu_bvh"]
+    rows = [
+        ("CMU BVH from text (FK)", f"{cmu['text_s']:.3f}", f"{cmu['text_frames_per_s']:,.0f}", f"<= {TEXT_TARGET_S}",
+         "yes" if cmu["text_meets_target"] else "NO"),
+        ("CMU BVH from cache", f"{cmu['cache_s']:.3f}", f"{cmu['cache_frames_per_s']:,.0f}", f"<= {CACHE_TARGET_S}",
+         "yes" if cmu["cache_meets_target"] else "NO"),
+        ("CMU cache populate", f"{cmu['cache_populate_s']:.3f}", "", "", ""),
+        *((f"ETH/UCY fold {name} ({fold['tracks']} tracks)", f"{fold['seconds']:.3f}", "", "", "")
+          for name, fold in result.get("eth_ucy", {}).items()),
+    ]  # fmt: skip
+    print(f"{cmu['files']} CMU BVH files, {cmu['frames']:,} frames, under {root} (best of {args.repeat})")
+    print(_table(("measurement", "seconds", "frames/s", "target s", "met"), rows))
+    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out / "bench_data.json"
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {out}")
+    return 0
