@@ -3,7 +3,10 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The real data beside a checkout (as CI lays it out) unless UPTOR_SIM_DATA says otherwise.
+ifneq ($(wildcard ../shared/data/cmu),)
 export UPTOR_SIM_DATA ?= $(abspath ../shared/data)
+endif
 
 .PHONY: venv demo test bench lint clean
 
