@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+import uptor_sim  # noqa: F401  (first, so that it picks MuJoCo's offscreen GL backend before anything imports mujoco)
+
 
 @pytest.fixture(scope="session")
 def data_root() -> Path:

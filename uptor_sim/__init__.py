@@ -7,7 +7,10 @@ Importing the package registers the Gymnasium environment ``uptor_sim/HumanNav-v
 
 from __future__ import annotations
 
+import ctypes.util
 import importlib
+import os
+import sys
 from typing import Any
 
 __version__ = "0.1.0"
@@ -43,7 +46,11 @@ _PUBLIC: dict[str, str] = {
     # simulation
     "Scenario": "uptor_sim.sim.scenario",
     "load_scenario": "uptor_sim.sim.scenario",
+    "random_scenario": "uptor_sim.sim.scenario",
+    "SensorConfig": "uptor_sim.sim.sensor",
+    "KeypointSensor": "uptor_sim.sim.sensor",
     "HumanNavEnv": "uptor_sim.envs.nav",
+    "RewardConfig": "uptor_sim.envs.nav",
 }
 
 __all__ = ["__version__", *_PUBLIC]
@@ -61,6 +68,18 @@ def __dir__() -> list[str]:
     return sorted(__all__)
 
 
+def _choose_gl_backend() -> None:
+    """Pick an offscreen OpenGL backend for MuJoCo rendering where there is no display.
+
+    MuJoCo reads ``MUJOCO_GL`` when it is first imported, so this runs on ``import uptor_sim``;
+    a value the user set, or a display, is left alone.
+    """
+    if "MUJOCO_GL" in os.environ or "mujoco" in sys.modules or not sys.platform.startswith("linux"):
+        return
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ["MUJOCO_GL"] = "egl" if ctypes.util.find_library("EGL") else "osmesa"
+
+
 def _register_envs() -> None:
     """Register ``uptor_sim/HumanNav-v0`` with Gymnasium (entry point imported lazily by gymnasium.make)."""
     try:
@@ -71,4 +90,5 @@ def _register_envs() -> None:
         gymnasium.register(id="uptor_sim/HumanNav-v0", entry_point="uptor_sim.envs.nav:HumanNavEnv")
 
 
+_choose_gl_backend()
 _register_envs()

@@ -1,0 +1,1 @@
+"""Gymnasium environments built on the simulation (``uptor_sim/HumanNav-v0``)."""

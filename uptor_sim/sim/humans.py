@@ -1,0 +1,435 @@
+"""Replayed people: recorded clips placed in the world by a rigid transform and sampled at simulation time.
+
+A :class:`ReplayedPerson` holds one clip (mapped to ``nav17`` or kept on its native skeleton),
+resampled once to a uniform rate and placed so that its root path starts at the scenario's
+``(x, y)`` heading along ``heading_rad``, with its lowest body capsule touching the floor.
+:class:`People` stacks every person's track into padded arrays so that one call samples all of
+them with integer index arithmetic (no per-person Python in the hot path) and turns joint
+positions into one capsule pose per bone for the scene's mocap bodies.
+
+Clip time ``u`` of a person at sim time ``t`` is ``(t - time_offset_s) * speed_scale``. Before
+``u = 0`` and after the clip's end the person holds the first or last frame (``hold``), is absent
+(``vanish``), or, after the end, starts the clip again re-placed at the end pose of the previous
+loop (``loop``), so a looping walker keeps walking instead of jumping back.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal, Protocol
+
+import numpy as np
+
+from uptor_sim.errors import ScenarioError, UptorSimError
+from uptor_sim.motion.clip import MotionClip
+from uptor_sim.motion.io import load_clip
+from uptor_sim.motion.sources import CatalogEntry, catalog, data_root
+from uptor_sim.skeletons import Skeleton, get_skeleton, joint_map
+
+if TYPE_CHECKING:
+    from uptor_sim.sim.scenario import Scenario
+
+__all__ = [
+    "HEADING_WINDOW_S",
+    "NAV17_BONE_RADII_M",
+    "People",
+    "ReplayedPerson",
+    "bone_radii",
+    "cached_catalog",
+    "load_clip_ref",
+    "resolve_clip",
+]
+
+OnEnd = Literal["hold", "loop", "vanish"]
+HEADING_WINDOW_S = 0.5  # the stretch of root motion whose displacement defines a heading ...
+HEADING_MAX_WINDOW_S = 2.0  # ... stretched up to this long ...
+HEADING_DISTANCE_M = 0.5  # ... until the root has moved this far
+MIN_HEADING_DISPLACEMENT_M = 0.1  # below this the person barely moves: fall back to body facing
+MIN_BONE_LENGTH_M = 1e-3  # shorter bones (coincident joints) become spheres
+
+# Capsule radius of each nav17 bone, keyed by the bone's child joint.
+NAV17_BONE_RADII_M: dict[str, float] = {
+    "r_hip": 0.09, "r_knee": 0.07, "r_ankle": 0.05,
+    "l_hip": 0.09, "l_knee": 0.07, "l_ankle": 0.05,
+    "spine": 0.13, "thorax": 0.14, "neck": 0.06, "head": 0.10,
+    "l_shoulder": 0.06, "l_elbow": 0.045, "l_wrist": 0.04,
+    "r_shoulder": 0.06, "r_elbow": 0.045, "r_wrist": 0.04,
+}  # fmt: skip
+EXTREMITY_RADIUS_M = 0.03  # hands, fingers, toes: bones beyond the last nav17 joint of a limb
+UNMAPPED_RADIUS_M = 0.05  # every bone of a skeleton that does not map onto nav17
+
+
+class PlacementLike(Protocol):
+    """Anything with a start position in metres and a heading in radians (e.g. a scenario's ``Placement``)."""
+
+    x: float
+    y: float
+    heading_rad: float
+
+
+# --- clip references ------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4)
+def _catalog_at(root: str) -> tuple[CatalogEntry, ...]:
+    return tuple(catalog(root=root))
+
+
+def cached_catalog() -> tuple[CatalogEntry, ...]:
+    """Every catalog entry under the current data root (read once per root and process)."""
+    return _catalog_at(str(data_root()))
+
+
+def resolve_clip(ref: str) -> Path:
+    """The file of a clip reference: a catalog id (``cmu:07_01``) or a path (relative to the data root)."""
+    path = Path(ref).expanduser()
+    if path.suffix:
+        resolved = path if path.is_absolute() else data_root() / path
+        if not resolved.is_file():
+            raise ScenarioError(f"clip {ref!r}: no such file {resolved}")
+        return resolved
+    for entry in cached_catalog():
+        if entry.clip_id == ref:
+            return entry.path
+    raise ScenarioError(f"clip {ref!r}: not a catalog id under {data_root()} (see `uptor-sim data list`)")
+
+
+@functools.lru_cache(maxsize=256)
+def _load(path: str) -> MotionClip:
+    return load_clip(path)
+
+
+def load_clip_ref(ref: str) -> MotionClip:
+    """The clip a scenario refers to, loaded once per process (clips are immutable)."""
+    return _load(str(resolve_clip(ref)))
+
+
+# --- bone geometry --------------------------------------------------------------------------------
+
+
+def bone_radii(skeleton: Skeleton) -> np.ndarray:
+    """``[E]`` capsule radius of every bone of ``skeleton``, in edge order.
+
+    A bone of another skeleton takes the radius of the nav17 bone it lies on: the one ending at
+    its child joint's nav17 equivalent, else at the nearest mapped joint below it; bones below
+    every mapped joint (hands, toes) are extremities.
+    """
+    nav17 = get_skeleton("nav17")
+    try:
+        mapping = joint_map(skeleton, nav17)
+    except UptorSimError:
+        return np.full(len(skeleton.edges), UNMAPPED_RADIUS_M)
+    nav_name = {int(j): nav17.names[n] for n, j in enumerate(mapping)}
+    children: dict[int, list[int]] = {j: [] for j in range(skeleton.num_joints)}
+    for parent, child in skeleton.edges:
+        children[parent].append(child)
+
+    def radius_below(joint: int) -> float:
+        frontier = [joint]
+        while frontier:
+            hit = next((nav_name[j] for j in frontier if j in nav_name and nav_name[j] in NAV17_BONE_RADII_M), None)
+            if hit is not None:
+                return NAV17_BONE_RADII_M[hit]
+            frontier = [c for j in frontier for c in children[j]]
+        return EXTREMITY_RADIUS_M
+
+    return np.asarray([radius_below(child) for _, child in skeleton.edges])
+
+
+def _travel_heading(track: np.ndarray, root: int, facing: np.ndarray, frame: int, rate_hz: float, sign: int) -> float:
+    """Direction of the root's travel from ``frame`` onwards (``sign`` +1) or up to it (-1), in radians.
+
+    The displacement is taken over ``HEADING_WINDOW_S``, stretched up to ``HEADING_MAX_WINDOW_S`` until
+    the root has moved ``HEADING_DISTANCE_M`` (so that a start from rest is not read off its first sway);
+    when it moves less than ``MIN_HEADING_DISPLACEMENT_M`` even then, the circular mean of the body
+    facing (``facing [T]``) over those frames is used instead.
+    """
+    last = track.shape[0] - 1
+    low, high = round(HEADING_WINDOW_S * rate_hz), round(HEADING_MAX_WINDOW_S * rate_hz)
+    others = np.clip(frame + sign * np.arange(low, high + 1), 0, last)
+    steps = (track[others, root, :2].astype(np.float64) - track[frame, root, :2]) * sign
+    distances = np.hypot(steps[:, 0], steps[:, 1])
+    far = distances >= HEADING_DISTANCE_M
+    pick = int(np.argmax(far)) if far.any() else len(others) - 1
+    if distances[pick] >= MIN_HEADING_DISPLACEMENT_M:
+        return math.atan2(steps[pick, 1], steps[pick, 0])
+    a, b = sorted((frame, int(others[pick])))
+    return math.atan2(np.sin(facing[a : b + 1]).mean(), np.cos(facing[a : b + 1]).mean())
+
+
+def _yaw_about(points: np.ndarray, yaw_rad: float, pivot_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """Rotate ``[..., 3]`` points by ``yaw_rad`` about the vertical through ``pivot_xy``, moving the pivot to target."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    x, y = points[..., 0] - pivot_xy[0], points[..., 1] - pivot_xy[1]
+    out = points.copy()
+    out[..., 0] = c * x - s * y + target_xy[0]
+    out[..., 1] = s * x + c * y + target_xy[1]
+    return out
+
+
+def _facing(clip: MotionClip) -> np.ndarray:
+    """``[T]`` body facing of a clip; zero for a skeleton without hips and shoulders to read it from."""
+    try:
+        return clip.facing()
+    except (UptorSimError, KeyError):
+        return np.zeros(clip.num_frames)
+
+
+# --- one person -------------------------------------------------------------------------------------
+
+
+class ReplayedPerson:
+    """One recorded person placed in the world; ``joints_at(t_s)`` gives their joints at sim time ``t_s``.
+
+    The placement anchors the root at the clip time where the person's motion begins in the sim,
+    ``max(0, -time_offset_s * speed_scale)``: the root is at ``(placement.x, placement.y)`` there, and
+    its direction of travel from there (the displacement over the next 0.5 s, stretched up to 2 s
+    until it covers 0.5 m; the body facing when the person barely moves) is ``placement.heading_rad``.
+    A constant shift in z puts the lowest capsule surface over the whole clip on the floor.
+    """
+
+    def __init__(
+        self,
+        clip: MotionClip,
+        placement: PlacementLike,
+        on_end: OnEnd = "hold",
+        time_offset_s: float = 0.0,
+        skeleton: Literal["nav17", "native"] = "nav17",
+        speed_scale: float = 1.0,
+    ) -> None:
+        if on_end not in ("hold", "loop", "vanish"):
+            raise ScenarioError(f"on_end: expected hold, loop or vanish, found {on_end!r}")
+        if skeleton not in ("nav17", "native"):
+            raise ScenarioError(f"skeleton: expected nav17 or native, found {skeleton!r}")
+        if not speed_scale > 0:
+            raise ScenarioError(f"speed_scale: expected a positive factor, found {speed_scale}")
+        source = clip.to_skeleton("nav17") if skeleton == "nav17" else clip
+        if source.num_frames > 1:
+            source = source.resample(source.rate_hz)
+        self.clip_id = clip.meta.clip_id
+        self.skeleton = source.skeleton
+        self.on_end: OnEnd = on_end
+        self.time_offset_s = float(time_offset_s)
+        self.speed_scale = float(speed_scale)
+        self.rate_hz = source.rate_hz if source.num_frames > 1 else 1.0
+        self.duration_s = source.duration_s
+        self.bones = np.asarray(self.skeleton.edges, dtype=np.int64).reshape(-1, 2)
+        self.radii_m = bone_radii(self.skeleton)
+        lengths = np.median(source.bone_lengths(), axis=0)
+        self.half_lengths_m = np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
+        root = self.skeleton.root
+        facing = _facing(source)
+        anchor = round(min(max(0.0, -self.time_offset_s * self.speed_scale), self.duration_s) * self.rate_hz)
+        yaw = placement.heading_rad - _travel_heading(source.joints, root, facing, anchor, self.rate_hz, 1)
+        pivot = source.joints[anchor, root, :2].astype(np.float64)
+        track = _yaw_about(source.joints.astype(np.float64), yaw, pivot, np.asarray([placement.x, placement.y]))
+        if len(self.bones):
+            low = np.minimum(track[:, self.bones[:, 0], 2], track[:, self.bones[:, 1], 2]) - self.radii_m
+            track[..., 2] -= low.min()
+        self.track = track.astype(np.float32)
+        # the loop step: the planar rigid motion q -> e^{i yaw} q + shift taking the start pose to the end pose
+        last = self.track.shape[0] - 1
+        self.loop_yaw_rad = _travel_heading(track, root, facing + yaw, last, self.rate_hz, -1) - _travel_heading(
+            track, root, facing + yaw, 0, self.rate_hz, 1
+        )
+        start, end = complex(*track[0, root, :2]), complex(*track[last, root, :2])
+        self.loop_shift = end - complex(math.cos(self.loop_yaw_rad), math.sin(self.loop_yaw_rad)) * start
+        self._alone = _Tracks([self])
+
+    def root_path_xy(self) -> np.ndarray:
+        """``[T, 2]`` the placed root path over one pass of the clip."""
+        return self.track[:, self.skeleton.root, :2]
+
+    def joints_at(self, t_s: float) -> np.ndarray:
+        """``[J, 3]`` joint positions (metres, world frame) at sim time ``t_s``."""
+        return self._alone.at(t_s)[0][0]
+
+    def active_at(self, t_s: float) -> bool:
+        """Whether the person is in the scene at ``t_s`` (False only outside the clip for ``vanish``)."""
+        return bool(self._alone.at(t_s)[1][0])
+
+    def __repr__(self) -> str:
+        return (
+            f"ReplayedPerson({self.clip_id!r}, skeleton={self.skeleton.name!r}, on_end={self.on_end!r}, "
+            f"time_offset_s={self.time_offset_s}, duration_s={self.duration_s:.2f})"
+        )
+
+
+# --- many people ------------------------------------------------------------------------------------
+
+
+def _column(values: Sequence[object], dtype: type = np.float64) -> np.ndarray:
+    """``[P, 1]`` array of per-person values, shaped to broadcast against ``[P, N]`` sample times."""
+    return np.asarray(values, dtype=dtype).reshape(len(values), 1)
+
+
+class _Tracks:
+    """Every person's placed track padded into one table and sampled for all people with integer index arithmetic.
+
+    Row ``p * F + f`` of ``pairs [P * F, 2, J * 3]`` holds frames ``f`` and ``f + 1`` of person ``p`` (each
+    track padded to ``F`` frames by repeating its last), so one gather fetches both ends of every
+    interpolation. Sim time maps to a fractional frame ``t * gain + bias`` per person.
+    """
+
+    def __init__(self, persons: Sequence[ReplayedPerson]) -> None:
+        count = len(persons)
+        frames = max((len(p.track) for p in persons), default=1)
+        self.num_joints = max((p.skeleton.num_joints for p in persons), default=0)
+        tracks = np.zeros((count, frames + 1, self.num_joints, 3), dtype=np.float32)
+        for i, person in enumerate(persons):
+            track, joints = person.track, person.skeleton.num_joints
+            tracks[i, : len(track), :joints] = track
+            tracks[i, len(track) :, :joints] = track[-1]
+            tracks[i, :, joints:] = tracks[i, :, person.skeleton.root, None]  # padded joints sit on the root
+        flat = tracks.reshape(count, frames + 1, self.num_joints * 3)
+        self.pairs = np.stack([flat[:, :-1], flat[:, 1:]], axis=2).reshape(count * frames, 2, self.num_joints * 3)
+        self.base = _column([i * frames for i in range(count)], np.int64)
+        rate, scale = _column([p.rate_hz for p in persons]), _column([p.speed_scale for p in persons])
+        self.gain = rate * scale
+        self.bias = -_column([p.time_offset_s for p in persons]) * self.gain
+        self.last = _column([len(p.track) - 1 for p in persons])  # the clip's end, in frames
+        self.period = np.maximum(self.last, 1e-9)
+        self.loops = _column([p.on_end == "loop" and len(p.track) > 1 for p in persons])
+        self.vanish = _column([p.on_end == "vanish" for p in persons], bool)
+        self.any_vanish = bool(self.vanish.any())
+        self.any_loop = bool(self.loops.any())
+        # the loop step q -> z q + b (complex q = x + iy), applied k times: z^k q + b (1 - z^k) / (1 - z), or q + k b
+        self.loop_yaw = _column([p.loop_yaw_rad for p in persons])
+        self.loop_shift = _column([p.loop_shift for p in persons], np.complex128)
+        one_minus_z = -np.expm1(1j * self.loop_yaw)
+        straight = np.abs(one_minus_z) < 1e-9
+        self.loop_ratio = np.where(straight, 0.0, self.loop_shift / np.where(straight, 1.0, one_minus_z))
+        self.straight_shift = np.where(straight, self.loop_shift, 0.0)
+
+    def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(joints [P, N, J, 3], active [P, N])`` at sim times ``times_s [N]``."""
+        return self._interpolate(times_s[None, :] * self.gain + self.bias)
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(joints [P, J, 3], active [P])`` at sim time ``t_s``."""
+        joints, active = self._interpolate(t_s * self.gain + self.bias)
+        return joints[:, 0], active[:, 0]
+
+    def _interpolate(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joints and presence at fractional clip frames ``frame [P, N]`` (consumed in place)."""
+        present = ~(self.vanish & ((frame < 0.0) | (frame > self.last))) if self.any_vanish else None
+        loop = None
+        if self.any_loop:
+            loop = np.floor(frame / self.period)
+            np.maximum(loop, 0.0, out=loop)
+            loop *= self.loops
+            frame -= loop * self.last
+        np.maximum(frame, 0.0, out=frame)
+        np.minimum(frame, self.last, out=frame)
+        lo = frame.astype(np.int64)
+        frame -= lo
+        pair = self.pairs[lo + self.base]
+        before = pair[..., 0, :]
+        joints = pair[..., 1, :] - before
+        joints *= frame.astype(np.float32)[..., None]
+        joints += before
+        joints = joints.reshape(*frame.shape, self.num_joints, 3)
+        if loop is not None and loop.any():
+            self._loop(joints, loop)
+        return joints, np.ones(frame.shape, dtype=bool) if present is None else present
+
+    def _loop(self, joints: np.ndarray, loop: np.ndarray) -> None:
+        """Move ``joints [P, N, J, 3]`` in place by the loop step applied ``loop [P, N]`` times."""
+        turn = np.exp(1j * self.loop_yaw * loop)
+        shift = self.loop_ratio * (1.0 - turn) + self.straight_shift * loop
+        planar = joints[..., :2].view(np.complex64)[..., 0]  # x + iy of every joint, a view into joints
+        planar *= turn.astype(np.complex64)[..., None]
+        planar += shift.astype(np.complex64)[..., None]
+
+
+class People:
+    """Every replayed person of a scene, sampled together; arrays are padded to the largest skeleton.
+
+    ``bones [P, B, 2]`` holds (parent, child) joint indices, ``bone_mask [P, B]`` marks real bones,
+    ``joint_mask [P, J]`` real joints (all True when every person has the same skeleton).
+    """
+
+    def __init__(self, persons: Sequence[ReplayedPerson]) -> None:
+        self.persons = tuple(persons)
+        self._tracks = _Tracks(self.persons)
+        count = len(self.persons)
+        bones = max((len(p.bones) for p in self.persons), default=0)
+        joints = self._tracks.num_joints
+        self.bones = np.zeros((count, bones, 2), dtype=np.int64)
+        self.bone_mask = np.zeros((count, bones), dtype=bool)
+        self.radii_m = np.zeros((count, bones))
+        self.half_lengths_m = np.zeros((count, bones))
+        self.joint_mask = np.zeros((count, joints), dtype=bool)
+        for i, person in enumerate(self.persons):
+            n = len(person.bones)
+            self.bones[i, :n], self.bone_mask[i, :n] = person.bones, True
+            self.radii_m[i, :n], self.half_lengths_m[i, :n] = person.radii_m, person.half_lengths_m
+            self.joint_mask[i, : person.skeleton.num_joints] = True
+        rows = np.arange(count)[:, None] * joints
+        self._parents, self._children = (rows + self.bones[..., 0]).ravel(), (rows + self.bones[..., 1]).ravel()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> People:
+        """Load and place every person of a scenario; a bad clip reference names its field path."""
+        persons = []
+        for i, person in enumerate(scenario.people):
+            try:
+                clip = load_clip_ref(person.clip)
+            except UptorSimError as exc:
+                raise ScenarioError(f"scenario {scenario.name!r}: people[{i}].clip: {exc}") from None
+            persons.append(
+                ReplayedPerson(
+                    clip, person.placement, person.on_end, person.time_offset_s, person.skeleton, person.speed_scale
+                )
+            )
+        return cls(persons)
+
+    @property
+    def num_people(self) -> int:
+        return len(self.persons)
+
+    @property
+    def skeletons(self) -> tuple[Skeleton, ...]:
+        return tuple(p.skeleton for p in self.persons)
+
+    def state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(joints [P, J, 3] float32, active [P] bool)`` at sim time ``t_s``, in one pass."""
+        return self._tracks.at(t_s)
+
+    def joints_at(self, t_s: float) -> np.ndarray:
+        """``[P, J, 3]`` float32 joint positions (metres, world frame) at sim time ``t_s``."""
+        return self._tracks.at(t_s)[0]
+
+    def active_at(self, t_s: float) -> np.ndarray:
+        """``[P]`` bool: which people are in the scene at ``t_s``."""
+        return self._tracks.at(t_s)[1]
+
+    def future(self, t_s: float, horizon_s: float, rate_hz: float) -> np.ndarray:
+        """``[P, T, J, 3]`` true joint positions at ``t_s + k / rate_hz``, ``k = 1 .. round(horizon_s * rate_hz)``."""
+        steps = np.arange(1, round(horizon_s * rate_hz) + 1, dtype=np.float64)
+        return self._tracks.sample(t_s + steps / rate_hz)[0]
+
+    def bone_poses(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(pos [P, B, 3], quat [P, B, 4])`` of a capsule between each bone's parent and child joints.
+
+        ``pos`` is the bone's midpoint; ``quat`` (w, x, y, z) rotates +z onto the bone's axis, taken
+        in its upward sense (a capsule is the same end for end), which keeps the rotation well away
+        from the half turn that a bone along -z would otherwise need; a zero-length bone gets the identity.
+        """
+        flat = joints.reshape(-1, 3)
+        parent, child = flat[self._parents], flat[self._children]
+        pos = np.add(parent, child, dtype=np.float64)
+        pos *= 0.5
+        axis = np.subtract(child, parent, dtype=np.float64)
+        axis *= np.copysign(1.0, axis[:, 2:])
+        # the half-way quaternion (|a| + a.z, z x a) = (|a| + az, -ay, ax, 0), normalised; az >= 0 keeps w >= |a|
+        quat = np.zeros((len(axis), 4))
+        quat[:, 0] = np.sqrt(np.einsum("ij,ij->i", axis, axis)) + axis[:, 2] + 1e-12
+        quat[:, 1] = -axis[:, 1]
+        quat[:, 2] = axis[:, 0]
+        quat /= np.sqrt(np.einsum("ij,ij->i", quat, quat))[:, None]
+        shape = self.bones.shape[:2]
+        return pos.reshape(*shape, 3), quat.reshape(*shape, 4)
