@@ -9,12 +9,12 @@
   <compiler angle="radian"/>
   <default>
     <default class="robot">
-      <geom group="2" contype="2" conaffinity="5" condim="3" friction="0.6 0.005 0.0001" rgba="0.85 0.85 0.88 1"/>
+      <geom group="2" contype="2" conaffinity="5" condim="3" friction="0.6 0.005 0.0001"/>
       <joint damping="0" armature="0.1" limited="false"/>
     </default>
   </default>
   <asset>
-    <material name="shell" rgba="0.88 0.88 0.9 1" specular="0.4" shininess="0.5"/>
+    <material name="shell" rgba="0.25 0.42 0.62 1" specular="0.1" shininess="0.2"/>
     <material name="bumper" rgba="0.15 0.15 0.17 1"/>
     <material name="accent" rgba="0.1 0.45 0.85 1"/>
   </asset>

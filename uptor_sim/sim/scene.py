@@ -253,7 +253,7 @@ def _add_environment(spec: mujoco.MjSpec, scenario: Scenario) -> None:
         type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
         pos=[0, 0, 10],
         dir=[0.3, 0.2, -1],
-        diffuse=[0.7, 0.7, 0.7],
+        diffuse=[0.5, 0.5, 0.5],
         specular=[0.1, 0.1, 0.1],
         castshadow=True,
     )
@@ -262,7 +262,7 @@ def _add_environment(spec: mujoco.MjSpec, scenario: Scenario) -> None:
         type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
         pos=[0, 0, 10],
         dir=[-0.4, -0.3, -1],
-        diffuse=[0.3, 0.3, 0.3],
+        diffuse=[0.2, 0.2, 0.2],
         specular=[0.0, 0.0, 0.0],
         castshadow=False,
     )
