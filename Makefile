@@ -26,6 +26,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/uptor-sim bench data --out runs/bench
+	$(BIN)/uptor-sim bench forecast --out runs/bench
+	$(BIN)/uptor-sim bench env --out runs/bench
 
 lint: $(STAMP)
 	$(BIN)/ruff check uptor_sim tests

@@ -13,7 +13,8 @@ from uptor_sim.sim.humans import People, cached_catalog
 from uptor_sim.sim.scenario import Scenario, dump_scenario, load_scenario, random_scenario
 from uptor_sim.sim.sensor import SensorConfig
 
-SCENARIOS = sorted((Path(__file__).resolve().parents[1] / "scenarios").glob("*.yaml"))
+# Every scenario file; suites.yaml lists suites of them for the benchmark and is not a scenario itself.
+SCENARIOS = sorted(p for p in (Path(__file__).resolve().parents[1] / "scenarios").glob("*.yaml") if p.stem != "suites")
 MINIMAL = {"robot": {"start": {"x": -2.0, "y": 0.0}, "goal": {"x": 2.0, "y": 0.0}}}
 
 

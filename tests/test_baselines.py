@@ -1,0 +1,56 @@
+"""The zero- and constant-velocity baselines on histories with gaps and irregular timestamps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
+
+
+def _moving_history() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two joints moving at (1.5, -0.5, 0.2) m/s, sampled at irregular times, with gaps."""
+    times = np.array([[0.0, 0.07, 0.21, 0.30, 0.38, 0.52]])
+    velocity = np.array([1.5, -0.5, 0.2])
+    offsets = np.array([[0.0, 0.0, 1.0], [0.1, 0.2, 1.5]])
+    keypoints = offsets[None, None] + times[..., None, None] * velocity  # [1, T, 2, 3]
+    valid = np.array([[True, True, False, True, True, False]])
+    return keypoints * valid[..., None, None], valid, times
+
+
+def test_last_valid_finds_the_last_and_second_last_valid_frames() -> None:
+    valid = np.array([[True, False, True, True, False], [False] * 5, [False, True, False, False, False]])
+    index, exists = last_valid(valid)
+    np.testing.assert_array_equal(exists, [True, False, True])
+    np.testing.assert_array_equal(index[exists], [3, 1])
+    index, exists = last_valid(valid, rank=1)
+    np.testing.assert_array_equal(exists, [True, False, False])
+    assert index[0] == 2
+
+
+def test_zero_velocity_holds_the_last_valid_pose() -> None:
+    keypoints, valid, times = _moving_history()
+    future = times[:, -1:] + np.array([[0.1, 0.2, 0.3]])
+    pred = zero_velocity(keypoints, valid, future)
+    assert pred.shape == (1, 3, 2, 3) and pred.dtype == np.float32
+    np.testing.assert_allclose(pred[0], np.broadcast_to(keypoints[0, 4], (3, 2, 3)), atol=1e-6)
+
+
+def test_constant_velocity_extrapolates_horizontally_from_real_timestamps() -> None:
+    keypoints, valid, times = _moving_history()
+    future = times[:, -1:] + np.array([[0.1, 0.5, 2.0]])
+    pred = constant_velocity(keypoints, valid, times, future, root=0)
+    ahead = future[0] - times[0, 4]  # from the last valid frame, not the last slot
+    expected = keypoints[0, 4][None] + ahead[:, None, None] * np.array([1.5, -0.5, 0.0])
+    np.testing.assert_allclose(pred[0], expected, atol=1e-5)
+
+
+def test_constant_velocity_with_one_or_no_valid_frame() -> None:
+    keypoints, _, times = _moving_history()
+    keypoints = np.concatenate([keypoints, keypoints])
+    times = np.concatenate([times, times])
+    valid = np.zeros((2, 6), dtype=bool)
+    valid[0, 3] = True
+    future = times[:, -1:] + np.array([[0.1, 0.2]])
+    pred = constant_velocity(keypoints, valid, times, future)
+    np.testing.assert_allclose(pred[0], np.broadcast_to(keypoints[0, 3], (2, 2, 3)), atol=1e-6)
+    assert np.all(pred[1] == 0.0) and np.all(np.isfinite(pred))

@@ -1,0 +1,82 @@
+"""A few training steps on real clips, resume, and ``uptor-sim evaluate`` on real test files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uptor_sim.cli import main
+from uptor_sim.forecast.dataset import load_phased
+from uptor_sim.forecast.predictor import load_checkpoint
+from uptor_sim.forecast.train import TrainSettings, train
+
+pytestmark = pytest.mark.data
+
+TRAIN_IDS = ("cmu:07_01", "bandai:dataset-2_walk_normal_024")
+VAL_IDS = ("bandai:dataset-1_walk_sad_002",)
+
+
+@pytest.fixture(scope="module")
+def trained(data_root: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict]]:
+    from uptor_sim.motion.sources import catalog
+
+    entries = {e.clip_id: e for e in catalog("all", locomotion_only=True, root=data_root)}
+    train_clips = load_phased([entries[i] for i in TRAIN_IDS], "nav-2s")
+    val_clips = load_phased([entries[i] for i in VAL_IDS], "nav-2s")
+    out = tmp_path_factory.mktemp("run")
+    settings = TrainSettings(epochs=2, batch_size=8, max_steps_per_epoch=2, warmup_steps=1, seed=1)
+    first = train(settings, out, progress=False, train_clips=train_clips, val_clips=val_clips)
+    assert [r["epoch"] for r in first.log] == [0, 1]
+    resumed = train(
+        TrainSettings(**{**settings.__dict__, "epochs": 3}),
+        out,
+        resume=True,
+        progress=False,
+        train_clips=train_clips,
+        val_clips=val_clips,
+    )
+    return out, resumed.log
+
+
+def test_training_writes_resumable_checkpoints(trained: tuple[Path, list[dict]]) -> None:
+    out, log = trained
+    assert [r["epoch"] for r in log] == [0, 1, 2] and all(r["steps"] == 2 for r in log)
+    assert len((out / "log.jsonl").read_text().splitlines()) == 3
+    best = load_checkpoint(out / "best.pt", expected_protocol="nav-2s", expected_skeleton="nav17")
+    assert best.train_state is None and best.meta["train_clips"] == list(TRAIN_IDS)
+    last = load_checkpoint(out / "last.pt")
+    assert last.train_state is not None and last.train_state["epoch"] == 2
+    assert np.isfinite([r["val_score"] for r in log]).all()
+
+
+def test_evaluate_command_on_real_files(
+    trained: tuple[Path, list[dict]], data_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = trained
+    files = [data_root / "cmu/bvh/09/09_12.bvh", data_root / "cmu/bvh/05/05_01.bvh"]
+    args = ["evaluate", "--checkpoint", str(out / "best.pt"), "--protocol", "nav-2s", "--clips", *map(str, files)]
+    predictors = f"uptor,uptor_interp,constant_velocity,zero_velocity,uptor_last={out / 'last.pt'}"
+    code = main([*args, "--predictors", predictors, "--drop-rate", "0.3", "--stride", "5", "--out", str(tmp_path)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "targets (uptor, clean input)" in text and "robustness" in text and "mpjpe_global" in text
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics["results"]) == {"clean", "drop_0.3"}
+    overall = metrics["results"]["drop_0.3"]["uptor"]["by_activity"]["overall"]
+    assert set(overall) == {"1.0s", "2.0s"} and overall["2.0s"]["ade_tr"] > 0
+    assert len(metrics["results"]["clean"]["zero_velocity"]["per_step"]["tr"]) == 20
+    saved = np.load(tmp_path / "predictions.npz")
+    windows = metrics["windows"]
+    assert saved["observed"].shape == (windows, 10, 17, 3) and saved["future"].shape == (windows, 20, 17, 3)
+    assert (
+        saved["observed_valid"].shape == (windows, 10) and (~saved["observed_valid"]).sum(1).tolist() == [3] * windows
+    )
+    for name in ("uptor", "uptor_interp", "constant_velocity", "zero_velocity", "uptor_last"):
+        assert saved[f"pred_{name}"].shape == (windows, 20, 17, 3)
+    assert list(saved["joint_names"][:2]) == ["pelvis", "r_hip"] and saved["window_clip"].shape == (windows,)
+    # The motion transformation makes UPTor's errors the same for moved inputs (Table 3 rows agree).
+    rob = metrics["robustness"]
+    assert rob["both"]["uptor"]["ade_tr"] == pytest.approx(rob["original"]["uptor"]["ade_tr"], rel=1e-3)

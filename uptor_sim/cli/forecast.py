@@ -1,0 +1,99 @@
+"""``uptor-sim train`` and ``uptor-sim evaluate``: fit UPTor on a protocol, and score predictors on its test windows."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+PREDICTOR_HELP = (
+    "comma-separated predictors: uptor (the --checkpoint), uptor_interp (the same checkpoint, gaps interpolated, "
+    "mask all-valid), constant_velocity, zero_velocity, and NAME=CHECKPOINT for any other model, e.g. "
+    "uptor_nograph=runs/nograph/best.pt,uptor_notransform=runs/notransform/best.pt"
+)
+
+
+def register(commands: Any, bench: Any) -> None:
+    train = commands.add_parser("train", help="train UPTor on a forecasting protocol")
+    train.add_argument("--protocol", default="nav-2s", help="cmu-paper, nav-2s or darko (default nav-2s)")
+    train.add_argument("--data", default=None, help="comma-separated sources (default: the protocol's)")
+    train.add_argument("--config", default="compact", help="model configuration: compact or paper")
+    train.add_argument("--joint-dim", type=int, default=None, help="override the configuration's joint_dim")
+    train.add_argument("--out", type=Path, required=True, help="folder for best.pt, last.pt and log.jsonl")
+    train.add_argument("--epochs", type=int, default=40)
+    train.add_argument("--batch-size", type=int, default=64)
+    train.add_argument("--lr", type=float, default=1e-3)
+    train.add_argument("--drop-max", type=float, default=0.5, help="largest fraction of observed frames dropped")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--time-budget-min", type=float, default=None, help="stop (and save) after this many minutes")
+    train.add_argument("--no-transform", action="store_true", help="ablation: no motion transformation")
+    train.add_argument("--no-graph", action="store_true", help="ablation: linear joint embedding, no graph network")
+    train.add_argument("--stride", type=int, default=1, help="frames between training windows")
+    train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    train.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    train.add_argument("--resume", action="store_true", help="continue from --out/last.pt")
+    train.add_argument("--max-steps-per-epoch", type=int, default=None, help=argparse.SUPPRESS)
+    train.set_defaults(func=_train)
+
+    evaluate = commands.add_parser("evaluate", help="score predictors on a protocol's test windows")
+    evaluate.add_argument("--checkpoint", default="default", help="checkpoint path or 'default' (the shipped one)")
+    evaluate.add_argument("--protocol", default="nav-2s")
+    evaluate.add_argument("--clips", type=Path, nargs="+", default=None, help="evaluate on these files instead")
+    evaluate.add_argument("--predictors", default="uptor,constant_velocity,zero_velocity", help=PREDICTOR_HELP)
+    evaluate.add_argument("--drop-rate", type=float, default=0.0, help="fraction of observed frames dropped")
+    evaluate.add_argument("--stride", type=int, default=1, help="frames between test windows")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--no-robustness", action="store_true", help="skip the translation/rotation table")
+    evaluate.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    evaluate.add_argument("--out", type=Path, default=None, help="write metrics.json and predictions.npz here")
+    evaluate.set_defaults(func=_evaluate)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from uptor_sim.forecast.protocols import get_protocol
+    from uptor_sim.forecast.train import TrainSettings, train
+
+    protocol = get_protocol(args.protocol)
+    sources = tuple(s.strip() for s in args.data.split(",")) if args.data else protocol.sources
+    settings = TrainSettings(
+        protocol=protocol.name,
+        sources=sources,
+        config=args.config,
+        joint_dim=args.joint_dim,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        drop_max=args.drop_max,
+        seed=args.seed,
+        time_budget_min=args.time_budget_min,
+        motion_transform=not args.no_transform,
+        use_graph=not args.no_graph,
+        stride=args.stride,
+        max_steps_per_epoch=args.max_steps_per_epoch,
+        threads=args.threads,
+        device=args.device,
+    )
+    result = train(settings, args.out, resume=args.resume)
+    best = min(result.log, key=lambda r: r["val_score"]) if result.log else {}
+    print(f"best: {result.best_path} (epoch {best.get('epoch')}, val score {best.get('val_score', float('nan')):.4f})")
+    print(f"last: {result.last_path}" + ("  (stopped by the time budget)" if result.stopped_early else ""))
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from uptor_sim.forecast.evaluate import run_evaluation
+
+    report = run_evaluation(
+        checkpoint=args.checkpoint,
+        protocol=args.protocol,
+        clips=args.clips,
+        predictors=args.predictors,
+        drop_rate=args.drop_rate,
+        stride=args.stride,
+        seed=args.seed,
+        robustness=not args.no_robustness,
+        threads=args.threads,
+        out_dir=args.out,
+    )
+    print(report)
+    return 0

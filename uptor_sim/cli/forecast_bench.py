@@ -1,0 +1,198 @@
+"""``uptor-sim bench forecast``: UPTor forward latency, parameter counts and training throughput on the CPU."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+CONFIGS = ("paper", "compact")
+SHAPES = {"nav-2s": (10, 20), "cmu-paper": (5, 10)}  # protocol: (observed frames, predicted frames)
+BATCHES = (1, 8, 32)
+TRAIN_BATCH = 64
+DT_S = 0.1
+TARGET_COMPACT_MS = 3.0
+TARGET_RATIO = 0.25
+ROUNDS = 4  # latency rounds per case, alternating the configurations
+
+
+def register(commands: Any, bench: Any) -> None:
+    parser = bench.add_parser("forecast", help="UPTor latency (paper and compact), parameters, training windows/s")
+    parser.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for bench_forecast.json")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="seconds measuring each case and model (default 2)")
+    parser.add_argument("--min-runs", type=int, default=20, help="fewest timed runs per case (default 20)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=_bench)
+
+
+def _timed(fn: Callable[[], object], seconds: float, min_runs: int, warmup: int) -> list[float]:
+    """Wall-clock durations (ms) of ``fn`` after ``warmup`` calls, for ``seconds`` and at least ``min_runs`` runs."""
+    for _ in range(warmup):
+        fn()
+    durations: list[float] = []
+    deadline = time.perf_counter() + seconds
+    while len(durations) < min_runs or time.perf_counter() < deadline:
+        start = time.perf_counter()
+        fn()
+        durations.append((time.perf_counter() - start) * 1e3)
+    return durations
+
+
+def _inputs(batch: int, steps_in: int, steps_out: int, generator: Any) -> tuple[Any, ...]:
+    """Random canonical-frame inputs at the protocols' 10 Hz: observed, valid, obs_times_s, future_times_s."""
+    import torch
+
+    observed = torch.randn(batch, steps_in, 17, 3, generator=generator) * 0.5
+    valid = torch.ones(batch, steps_in, dtype=torch.bool)
+    obs_times = ((torch.arange(steps_in) - (steps_in - 1)) * DT_S).expand(batch, -1).contiguous()
+    future_times = (torch.arange(1, steps_out + 1) * DT_S).expand(batch, -1).contiguous()
+    return observed, valid, obs_times, future_times
+
+
+def _latency(
+    models: dict[str, Any], batch: int, shape: tuple[int, int], args: argparse.Namespace, generator: Any
+) -> dict[str, dict]:
+    """Forward latency of every model on the same inputs, measured in alternating rounds so load drifts cancel."""
+    import torch
+
+    inputs = _inputs(batch, *shape, generator)
+    runs: dict[str, list[float]] = {name: [] for name in models}
+    with torch.inference_mode():
+        for round_ in range(ROUNDS):
+            for name, model in models.items():
+                runs[name] += _timed(
+                    lambda model=model: model(*inputs), args.seconds / ROUNDS, -(-args.min_runs // ROUNDS),
+                    warmup=10 if round_ == 0 else 2,
+                )  # fmt: skip
+    return {name: _summary(durations) for name, durations in runs.items()}
+
+
+def _summary(durations: list[float]) -> dict[str, float]:
+    """Median, 10th and 90th percentile and minimum of durations in ms, and their count."""
+    ordered = sorted(durations)
+    return {
+        "median_ms": statistics.median(ordered),
+        "p10_ms": ordered[len(ordered) // 10],
+        "p90_ms": ordered[(9 * len(ordered)) // 10],
+        "min_ms": ordered[0],
+        "runs": len(ordered),
+    }
+
+
+def _training(model: Any, shape: tuple[int, int], args: argparse.Namespace, generator: Any) -> dict:
+    """Forward, backward and AdamW step on random batches of ``TRAIN_BATCH`` windows."""
+    import torch
+
+    from uptor_sim.forecast.uptor import l2_loss
+
+    observed, valid, obs_times, future_times = _inputs(TRAIN_BATCH, *shape, generator)
+    target = torch.randn(TRAIN_BATCH, shape[1], 17, 3, generator=generator)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    model.train()
+
+    def step() -> None:
+        loss = l2_loss(model(observed, valid, obs_times, future_times), target)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+
+    runs = _timed(step, args.seconds, min_runs=5, warmup=2)
+    model.eval()
+    step_ms = statistics.median(runs)
+    return {"batch": TRAIN_BATCH, "step_ms": step_ms, "windows_per_s": TRAIN_BATCH / step_ms * 1e3, "steps": len(runs)}
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import torch
+
+    from uptor_sim.forecast.uptor import UPTor, UPTorConfig
+    from uptor_sim.skeletons import get_skeleton
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(args.threads)
+    generator = torch.Generator().manual_seed(args.seed)
+    load_before = os.getloadavg()
+    skeleton = get_skeleton("nav17")
+    models = {}
+    for name in CONFIGS:
+        torch.manual_seed(args.seed)
+        models[name] = UPTor(UPTorConfig.named(name), skeleton).eval()
+    try:
+        latency = [
+            {"config": name, "protocol": protocol, "T_in": shape[0], "T_out": shape[1], "batch": batch, **summary}
+            for protocol, shape in SHAPES.items()
+            for batch in BATCHES
+            for name, summary in _latency(models, batch, shape, args, generator).items()
+        ]
+        training = {name: _training(models[name], SHAPES["nav-2s"], args, generator) for name in CONFIGS}
+    finally:
+        torch.set_num_threads(threads)
+    median = {(r["config"], r["protocol"], r["batch"]): r["median_ms"] for r in latency}
+    ratios = {
+        f"{protocol}/batch{batch}": median["compact", protocol, batch] / median["paper", protocol, batch]
+        for protocol in SHAPES
+        for batch in BATCHES
+    }
+    compact_ms = median["compact", "nav-2s", 1]
+    result = {
+        "threads": args.threads,
+        "torch": torch.__version__,
+        "cpu_count": os.cpu_count(),
+        "load_average_1_5_15_min": {"before": load_before, "after": os.getloadavg()},
+        "configs": {
+            name: {"config": m.config.to_dict(), "width": m.width, "parameters": m.count_parameters()}
+            for name, m in models.items()
+        },
+        "latency": latency,
+        "training": training,
+        "ratio_compact_over_paper": ratios,
+        "targets": {
+            "compact_nav2s_batch1_ms": compact_ms,
+            "compact_at_most_3_ms": compact_ms <= TARGET_COMPACT_MS,
+            "compact_at_most_quarter_of_paper": ratios["nav-2s/batch1"] <= TARGET_RATIO,
+        },
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "bench_forecast.json"
+    path.write_text(json.dumps(result, indent=1))
+    print(_report(result))
+    print(f"wrote {path}")
+    return 0
+
+
+def _report(result: dict) -> str:
+    """The latency table, parameter counts, training throughput and the targets, as plain text."""
+    lines = [f"UPTor forward latency, median ms at {result['threads']} CPU threads (p10-p90 in brackets)"]
+    columns = "  ".join(f"{name:>22}" for name in CONFIGS)
+    header = f"{'protocol':<10} {'batch':>5}  {columns}  {'compact/paper':>13}"
+    lines += [header, "-" * len(header)]
+    rows: dict[tuple[str, int], dict[str, dict]] = {}
+    for r in result["latency"]:
+        rows.setdefault((r["protocol"], r["batch"]), {})[r["config"]] = r
+    for (protocol, batch), by_config in rows.items():
+        cells = [f"{c['median_ms']:8.2f} ({c['p10_ms']:.2f}-{c['p90_ms']:.2f})" for c in by_config.values()]
+        ratio = result["ratio_compact_over_paper"][f"{protocol}/batch{batch}"]
+        lines.append(f"{protocol:<10} {batch:>5}  " + "  ".join(f"{c:>22}" for c in cells) + f"  {ratio:13.3f}")
+    lines.append("")
+    lines.append(f"{'config':<8} {'width':>5} {'total params':>13} {'transformer':>12} {'train windows/s':>16}")
+    for name, info in result["configs"].items():
+        p, train = info["parameters"], result["training"][name]
+        lines.append(
+            f"{name:<8} {info['width']:>5} {p['total']:>13,} {p['transformer']:>12,} {train['windows_per_s']:>16.1f}"
+        )
+    t = result["targets"]
+    load = result["load_average_1_5_15_min"]["before"][0]
+    lines.append("")
+    lines.append(
+        f"targets (nav-2s, batch 1): compact {t['compact_nav2s_batch1_ms']:.2f} ms <= {TARGET_COMPACT_MS} ms: "
+        f"{'met' if t['compact_at_most_3_ms'] else 'NOT met'}; compact/paper "
+        f"{result['ratio_compact_over_paper']['nav-2s/batch1']:.3f} <= {TARGET_RATIO}: "
+        f"{'met' if t['compact_at_most_quarter_of_paper'] else 'NOT met'} (1-min load average {load:.2f})"
+    )
+    return "\n".join(lines)

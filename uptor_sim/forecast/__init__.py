@@ -1,0 +1,1 @@
+"""Forecasting human motion: the motion transformation, UPTor, baselines, datasets, training and evaluation."""

@@ -1,0 +1,298 @@
+"""Training UPTor on a protocol's windows: seeded, resumable, validated every epoch, best and last checkpoints.
+
+``out/last.pt`` carries the optimiser, schedule and random states so that
+``resume=True`` continues where a run stopped; ``out/best.pt`` is the epoch with
+the lowest validation score (the mean L2 error on held-out training clips, clean
+and with 30 % of the observed frames dropped). ``out/log.jsonl`` has one line per
+epoch. The held-out clips come from the training split: the test split is never
+read here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from uptor_sim.errors import CheckpointError, UptorSimError
+from uptor_sim.forecast.dataset import (
+    Augmentation,
+    ForecastDataset,
+    FrameDrops,
+    PhasedClip,
+    check_train_clips,
+    drop_exact,
+    protocol_clips,
+    split_validation,
+)
+from uptor_sim.forecast.predictor import load_checkpoint, save_checkpoint
+from uptor_sim.forecast.protocols import get_protocol
+from uptor_sim.forecast.uptor import UPTor, UPTorConfig, l2_loss
+
+__all__ = ["TrainResult", "TrainSettings", "git_commit", "train"]
+
+VAL_DROP_RATE = 0.3
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Everything that determines a training run (stored in its checkpoints)."""
+
+    protocol: str = "nav-2s"
+    sources: tuple[str, ...] = ("cmu", "bandai")
+    config: str = "compact"
+    joint_dim: int | None = None  # overrides the named configuration's joint_dim
+    epochs: int = 40
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    warmup_steps: int = 200
+    drop_max: float = 0.5
+    seed: int = 0
+    time_budget_min: float | None = None
+    motion_transform: bool = True
+    use_graph: bool = True
+    stride: int = 1
+    val_fraction: float = 0.1
+    max_steps_per_epoch: int | None = None
+    threads: int = 1
+    device: str | None = None
+
+    def model_config(self) -> UPTorConfig:
+        base = UPTorConfig.named(self.config)
+        if self.joint_dim is not None:
+            base = dataclasses.replace(base, joint_dim=self.joint_dim)
+        return dataclasses.replace(
+            base, use_graph=self.use_graph, time_unit_s=1.0 / get_protocol(self.protocol).rate_hz
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "sources": list(self.sources)}
+
+
+@dataclass
+class TrainResult:
+    """Where the checkpoints went and the per-epoch log."""
+
+    out_dir: Path
+    best_path: Path
+    last_path: Path
+    log: list[dict[str, Any]] = field(default_factory=list)
+    stopped_early: bool = False
+
+
+def git_commit(cwd: Path | None = None) -> str:
+    """The repository's ``HEAD`` commit (with ``+dirty`` when the tree has changes), or ``unknown``."""
+    where = cwd or Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=where, capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def _schedule(step: int, total: int, warmup: int) -> float:
+    """Linear warm-up, then cosine decay to 5 % of the peak learning rate."""
+    if step < warmup:
+        return (step + 1) / warmup
+    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def _resumable(settings: dict[str, Any]) -> dict[str, Any]:
+    """The settings that must match for a run to resume (epochs, time budget, threads and device may change)."""
+    return {k: v for k, v in settings.items() if k not in ("epochs", "time_budget_min", "threads", "device")}
+
+
+def _device(requested: str | None) -> torch.device:
+    if requested:
+        return torch.device(requested)
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+@torch.no_grad()
+def _validate(model: UPTor, dataset: ForecastDataset, device: torch.device, batch_size: int) -> dict[str, float]:
+    """Mean L2 loss and root/pose errors (canonical frame) on fixed, unaugmented windows, clean and with drops."""
+    model.eval()
+    rng = np.random.default_rng(12345)
+    keep_drop = drop_exact(rng, len(dataset), dataset.protocol.observed, VAL_DROP_RATE)
+    root = dataset.skeleton.root
+    sums = {"loss": 0.0, "loss_drop": 0.0, "ade_tr": 0.0, "mpjpe_pose": 0.0}
+    for start in range(0, len(dataset), batch_size):
+        idx = np.arange(start, min(start + batch_size, len(dataset)))
+        raw = dataset[idx]
+        for key, keep in (("loss", None), ("loss_drop", keep_drop[idx])):
+            if keep is not None:
+                raw = {**raw, "observed": raw["observed"] * keep[..., None, None], "observed_valid": keep}
+            batch = dataset.collate(raw, device)
+            i = batch.inputs
+            pred = model(i.observed, i.valid, i.obs_times_s, i.future_times_s)
+            sums[key] += float(l2_loss(pred, batch.target)) * idx.size
+            if keep is None:
+                sums["ade_tr"] += (
+                    float((pred[..., root, :] - batch.target[..., root, :]).norm(dim=-1).mean()) * idx.size
+                )
+                rel = (pred - pred[..., root : root + 1, :]) - (batch.target - batch.target[..., root : root + 1, :])
+                sums["mpjpe_pose"] += float(rel.norm(dim=-1).mean()) * idx.size
+    out = {k: v / len(dataset) for k, v in sums.items()}
+    out["score"] = 0.5 * (out["loss"] + out["loss_drop"])
+    return out
+
+
+def _datasets(
+    settings: TrainSettings, train_clips: Sequence[PhasedClip] | None, val_clips: Sequence[PhasedClip] | None
+) -> tuple[ForecastDataset, ForecastDataset]:
+    protocol = get_protocol(settings.protocol)
+    if train_clips is None:
+        clips = protocol_clips(protocol, "train", sources=settings.sources, progress=True)
+        train_clips, val_clips = split_validation(clips, settings.val_fraction, seed=settings.seed)
+    elif val_clips is None:
+        train_clips, val_clips = split_validation(train_clips, settings.val_fraction, seed=settings.seed)
+    check_train_clips([*train_clips, *val_clips])
+    train_set = ForecastDataset(
+        train_clips,
+        protocol,
+        stride=settings.stride,
+        augmentation=Augmentation(),
+        drops=FrameDrops(max_fraction=settings.drop_max) if settings.drop_max > 0 else None,
+        seed=settings.seed,
+        motion_transform=settings.motion_transform,
+    )
+    val_set = ForecastDataset(
+        val_clips, protocol, stride=1, seed=settings.seed, motion_transform=settings.motion_transform
+    )
+    return train_set, val_set
+
+
+def train(
+    settings: TrainSettings,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    train_clips: Sequence[PhasedClip] | None = None,
+    val_clips: Sequence[PhasedClip] | None = None,
+) -> TrainResult:
+    """Train a model as ``settings`` say, writing ``best.pt``, ``last.pt`` and ``log.jsonl`` into ``out_dir``.
+
+    Clips default to the catalog's training split of the protocol's sources (a validation share held out).
+    """
+    from torch.utils.data import BatchSampler, DataLoader, RandomSampler
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    best_path, last_path, log_path = out / "best.pt", out / "last.pt", out / "log.jsonl"
+    torch.set_num_threads(settings.threads)
+    device = _device(settings.device)
+    protocol = get_protocol(settings.protocol)
+    train_set, val_set = _datasets(settings, train_clips, val_clips)
+    config = settings.model_config()
+    torch.manual_seed(settings.seed)
+    model = UPTor(config, train_set.skeleton).to(device)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    steps_per_epoch = len(train_set) // settings.batch_size or 1
+    if settings.max_steps_per_epoch:
+        steps_per_epoch = min(steps_per_epoch, settings.max_steps_per_epoch)
+    total_steps = steps_per_epoch * settings.epochs
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimiser, lambda s: _schedule(s, total_steps, min(settings.warmup_steps, total_steps // 4 + 1))
+    )
+    start_epoch, best_score, log = 0, math.inf, []
+    if resume and last_path.is_file():
+        previous = load_checkpoint(last_path, expected_protocol=protocol)
+        state = previous.train_state
+        if state is None or _resumable(state.get("settings", {})) != _resumable(settings.to_dict()):
+            raise CheckpointError(f"{last_path}: cannot resume: it was written by a run with other settings")
+        model.load_state_dict(previous.model.state_dict())
+        optimiser.load_state_dict(state["optimiser"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["torch_rng"])
+        start_epoch, best_score, log = state["epoch"] + 1, state["best_score"], list(state["log"])
+    commit = git_commit()
+    meta_base = {
+        "settings": settings.to_dict(),
+        "commit": commit,
+        "train_clips": [c.clip_id for c in train_set.clips],
+        "val_clips": [c.clip_id for c in val_set.clips],
+        "train_windows": len(train_set),
+        "val_windows": len(val_set),
+        "parameters": model.count_parameters(),
+    }
+    budget_s = settings.time_budget_min * 60.0 if settings.time_budget_min else math.inf
+    started, stopped_early = time.monotonic(), False
+    for epoch in range(start_epoch, settings.epochs):
+        model.train()
+        train_set.set_epoch(epoch)
+        sampler = BatchSampler(
+            RandomSampler(train_set, generator=torch.Generator().manual_seed(settings.seed * 1000 + epoch)),
+            settings.batch_size,
+            drop_last=True,
+        )
+        loader = DataLoader(train_set, sampler=sampler, batch_size=None, collate_fn=lambda b: b)
+        bar = tqdm(total=steps_per_epoch, desc=f"epoch {epoch + 1}/{settings.epochs}", disable=not progress)
+        epoch_loss, steps, epoch_start = 0.0, 0, time.monotonic()
+        for raw in loader:
+            if steps >= steps_per_epoch:
+                break
+            batch = train_set.collate(raw, device)
+            i = batch.inputs
+            loss = l2_loss(
+                model(i.observed, i.valid, i.obs_times_s, i.future_times_s), batch.target, batch.target_valid
+            )
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            optimiser.step()
+            scheduler.step()
+            epoch_loss, steps = epoch_loss + loss.item(), steps + 1
+            bar.update(1)
+            bar.set_postfix(loss=f"{epoch_loss / steps:.4f}")
+            if time.monotonic() - started > budget_s:
+                stopped_early = True
+                break
+        bar.close()
+        val = _validate(model, val_set, device, 256)
+        record = {
+            "epoch": epoch,
+            "train_loss": epoch_loss / max(steps, 1),
+            "steps": steps,
+            "lr": scheduler.get_last_lr()[0],
+            "windows_per_s": steps * settings.batch_size / max(time.monotonic() - epoch_start, 1e-9),
+            **{f"val_{k}": v for k, v in val.items()},
+        }
+        log.append(record)
+        with log_path.open("a") as handle:
+            handle.write(json.dumps(record) + "\n")
+        if progress:
+            print(json.dumps(record))
+        meta = {**meta_base, "epoch": epoch, "val": val, "trained_s": time.monotonic() - started}
+        args = (model, config, protocol, train_set.skeleton)
+        if val["score"] < best_score:
+            best_score = val["score"]
+            save_checkpoint(best_path, *args, meta, motion_transform=settings.motion_transform)
+        train_state = {
+            "settings": settings.to_dict(),
+            "optimiser": optimiser.state_dict(),
+            "scheduler": scheduler.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "epoch": epoch,
+            "best_score": best_score,
+            "log": log,
+        }
+        save_checkpoint(last_path, *args, meta, motion_transform=settings.motion_transform, train_state=train_state)
+        if stopped_early:
+            break
+    if not best_path.is_file():
+        raise UptorSimError(f"{out}: training ran no epoch (epochs={settings.epochs}, already done on resume?)")
+    return TrainResult(out, best_path, last_path, log, stopped_early)
