@@ -46,6 +46,13 @@ def register(commands: Any, bench: Any) -> None:
     evaluate.add_argument("--no-robustness", action="store_true", help="skip the translation/rotation table")
     evaluate.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     evaluate.add_argument("--out", type=Path, default=None, help="write metrics.json and predictions.npz here")
+    evaluate.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        help="record observed, true and predicted skeletons of some test windows to this .rrd",
+    )
+    evaluate.add_argument("--rerun-windows", type=int, default=8, help="how many windows, evenly spaced (default 8)")
     evaluate.set_defaults(func=_evaluate)
 
 
@@ -83,6 +90,8 @@ def _train(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from uptor_sim.forecast.evaluate import run_evaluation
 
+    if args.rerun is not None and args.out is None:
+        args.out = args.rerun.with_suffix("")  # the recording reads the predictions written here
     report = run_evaluation(
         checkpoint=args.checkpoint,
         protocol=args.protocol,
@@ -96,4 +105,19 @@ def _evaluate(args: argparse.Namespace) -> int:
         out_dir=args.out,
     )
     print(report)
+    if args.rerun is not None:
+        _record_windows(args.rerun, args.out / "predictions.npz", args.rerun_windows)
     return 0
+
+
+def _record_windows(rrd_path: Path, predictions_path: Path, count: int) -> None:
+    """Record ``count`` evenly spaced test windows of an evaluation to a rerun file."""
+    import numpy as np
+
+    from uptor_sim.viz.rerun import record_forecast_windows
+
+    with np.load(predictions_path) as predictions:
+        num_windows = predictions["future"].shape[0]
+    windows = np.unique(np.linspace(0, num_windows - 1, min(count, num_windows)).round().astype(int))
+    record_forecast_windows(rrd_path, predictions_path, windows.tolist())
+    print(f"wrote {rrd_path} ({len(windows)} windows of {num_windows})")
