@@ -1,0 +1,464 @@
+"""Closed-loop episodes and sweeps: the human-aware controller driving ``HumanNav-v0``, scored per episode.
+
+:func:`run_episode` drives one episode of a scenario with one predictor and returns an
+:class:`EpisodeResult` with the metrics of ``docs/control.md``: success, collision, ``min_clearance_m``
+(exact robot-cylinder to body-capsule distance on the true nav17 bodies), ``intrusion_time_s`` (time with
+clearance under 0.5 m), time to goal, path length, mean absolute jerk, the online forecast errors
+``ade_tr_m`` and ``mpjpe_global_m`` (every fresh forecast against the true future in ``info``) and the
+controller's compute time. :func:`run_suite` runs every (scenario, predictor, drop rate, seed) of a suite
+in local processes; each episode depends only on its own settings and seed, so results are reproducible
+whatever the number of workers.
+
+Suites live in ``scenarios/suites.yaml``: a list of scenarios (with optional overrides) and a jitter
+that each seed applies to the people's placements and timing, so that seeds vary the encounters and not
+only the sensor's noise.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import zlib
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from uptor_sim.control.geometry import body_capsules, clearance
+from uptor_sim.control.planner import NAV17_RADII_M, Forecaster, HumanAwareController, PlannerConfig, make_forecaster
+from uptor_sim.errors import ScenarioError
+from uptor_sim.forecast.metrics import step_errors
+from uptor_sim.forecast.predictor import Predictor
+from uptor_sim.sim.scenario import Scenario, load_scenario
+from uptor_sim.sim.sensor import SensorConfig
+
+__all__ = [
+    "INTRUSION_DISTANCE_M",
+    "SCENARIOS_DIR",
+    "SUITES_FILE",
+    "TIMING_FIELDS",
+    "EpisodeResult",
+    "EpisodeTask",
+    "Jitter",
+    "Suite",
+    "SuiteEntry",
+    "episode_scenario",
+    "load_suite",
+    "make_env",
+    "predictor_label",
+    "run_episode",
+    "run_suite",
+    "scenario_file",
+    "suite_tasks",
+]
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+SUITES_FILE = SCENARIOS_DIR / "suites.yaml"
+INTRUSION_DISTANCE_M = 0.5
+ROBOT_HEIGHT_RANGE_M = (0.0, 0.35)  # the chassis of assets/robots/diffdrive.xml, from the floor to its top
+HISTORY_S = 1.0  # how much sensor history the observation keeps (what nav-2s observes)
+TIMING_FIELDS = ("controller_ms_mean", "controller_ms_p95", "predict_ms_mean", "wall_s")
+
+
+# --- suites -------------------------------------------------------------------------------------------
+
+
+class Jitter(BaseModel):
+    """Per-seed perturbation of every person: uniform offsets within these bounds."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    time_offset_s: float = Field(0.0, ge=0, description="shift of the person's clip timing")
+    position_m: float = Field(0.0, ge=0, description="shift of the placement along x and along y")
+    heading_rad: float = Field(0.0, ge=0, description="turn of the placement heading")
+
+
+class SuiteEntry(BaseModel):
+    """One scenario of a suite: its file and the fields it overrides (only the time limit, for short runs)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    scenario: str
+    time_limit_s: float | None = Field(None, gt=0)
+
+
+class Suite(BaseModel):
+    """A named list of scenarios and the jitter each seed applies to them."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    description: str = ""
+    jitter: Jitter = Field(default_factory=Jitter)
+    scenarios: tuple[SuiteEntry, ...]
+
+
+def load_suite(name: str, path: str | Path = SUITES_FILE) -> Suite:
+    """The suite ``name`` of a suites file (``scenarios/suites.yaml`` by default), validated.
+
+    A scenario given by name is the YAML file of that stem beside the suites file.
+    """
+    path = Path(path)
+    try:
+        suites = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read suites file ({exc.strerror or exc})") from None
+    if not isinstance(suites, dict) or name not in suites:
+        found = sorted(suites) if isinstance(suites, dict) else type(suites).__name__
+        raise ScenarioError(f"{path}: no suite named {name!r}; found {found}")
+    spec = dict(suites[name])
+    entries = [{"scenario": e} if isinstance(e, str) else dict(e) for e in spec.get("scenarios", [])]
+    for entry in entries:  # names are files beside the suites file
+        if isinstance(entry.get("scenario"), str) and not Path(entry["scenario"]).suffix:
+            entry["scenario"] = str(path.parent / f"{entry['scenario']}.yaml")
+    spec["scenarios"] = entries
+    try:
+        return Suite.model_validate({"name": name, **spec})
+    except ValidationError as exc:
+        problems = "; ".join(f"{name}.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise ScenarioError(f"{path}: {problems}") from None
+
+
+def scenario_file(reference: str) -> Path:
+    """``crossing`` -> ``scenarios/crossing.yaml``; a reference with a suffix is a path."""
+    path = Path(reference)
+    return path if path.suffix else SCENARIOS_DIR / f"{reference}.yaml"
+
+
+def episode_scenario(
+    base: Scenario, seed: int, drop_rate: float | None = None, jitter: Jitter | None = None
+) -> Scenario:
+    """``base`` with the seed's jitter applied to every person and the sensor's whole-frame drop rate set.
+
+    The jitter draws from a generator seeded by ``(seed, crc32(scenario name))``, so a seed means the same
+    perturbation for every predictor and drop rate.
+    """
+    spec = base.model_dump(mode="json")
+    if jitter is not None and base.people:
+        rng = np.random.default_rng([seed, zlib.crc32(base.name.encode())])
+        draws = rng.uniform(-1.0, 1.0, size=(len(base.people), 4))
+        for person, (dt, dx, dy, dh) in zip(spec["people"], draws, strict=True):
+            person["time_offset_s"] += float(dt) * jitter.time_offset_s
+            person["placement"]["x"] += float(dx) * jitter.position_m
+            person["placement"]["y"] += float(dy) * jitter.position_m
+            person["placement"]["heading_rad"] += float(dh) * jitter.heading_rad
+    if drop_rate is not None:
+        sensor = SensorConfig.from_spec({**base.sensor.model_dump(), "drop_rate": float(drop_rate)}, "sensor")
+        spec["sensor"] = sensor.model_dump(mode="json")
+    return load_scenario(spec)
+
+
+# --- one episode --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Metrics of one episode (``docs/control.md``); NaN where a metric is undefined (e.g. no forecast made)."""
+
+    scenario: str
+    predictor: str
+    seed: int
+    drop_rate: float
+    success: bool
+    collision: bool
+    wall_collision: bool
+    outcome: str  # goal, collision, wall or timeout
+    min_clearance_m: float
+    intrusion_time_s: float
+    time_to_goal_s: float
+    path_length_m: float
+    mean_abs_jerk_mps3: float
+    ade_tr_m: float
+    mpjpe_global_m: float
+    forecasts: int
+    infeasible_fraction: float
+    steps: int
+    sim_time_s: float
+    controller_ms_mean: float
+    controller_ms_p95: float
+    predict_ms_mean: float
+    wall_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready record (NaN and inf become None)."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, record: Mapping[str, Any]) -> EpisodeResult:
+        return cls(**{k: (math.nan if v is None else v) for k, v in record.items() if k in cls.__dataclass_fields__})
+
+
+def make_env(scenario: Scenario, horizon_s: float) -> Any:
+    """The ``HumanNav-v0`` env of ``scenario``, with a second of sensor history and ``horizon_s`` of true future."""
+    import gymnasium as gym
+
+    import uptor_sim  # noqa: F401  (registers the env)
+
+    history_len = max(2, math.ceil(HISTORY_S * scenario.sensor.rate_hz) + 1)
+    return gym.make(
+        "uptor_sim/HumanNav-v0",
+        scenario=scenario,
+        max_people=max(1, len(scenario.people)),
+        history_len=history_len,
+        info_future_s=horizon_s,
+        disable_env_checker=True,
+    )
+
+
+def _true_clearance(info: Mapping[str, Any], robot_radius_m: float) -> float:
+    """Exact clearance from the robot's cylinder to the true nav17 bodies of the people present."""
+    capsules = body_capsules(info["people_keypoints"], NAV17_RADII_M, present=info["people_active"])
+    xy = np.asarray(info["robot_pose"][:2])
+    return float(clearance(xy, robot_radius_m, capsules, height_range_m=ROBOT_HEIGHT_RANGE_M))
+
+
+class _Scores:
+    """Accumulates one episode's per-step quantities."""
+
+    def __init__(self, info: Mapping[str, Any], robot_radius_m: float) -> None:
+        self.robot_radius_m = robot_radius_m
+        self.positions = [np.asarray(info["robot_pose"][:2], dtype=np.float64)]
+        self.clearances = [_true_clearance(info, robot_radius_m)]
+        self.ade: list[np.ndarray] = []
+        self.mpjpe: list[np.ndarray] = []
+        self.compute_s: list[float] = []
+        self.predict_s: list[float] = []
+        self.infeasible = 0
+
+    def forecast_errors(self, controller: HumanAwareController, info: Mapping[str, Any]) -> None:
+        """Score this step's fresh forecasts against the true future of the same people."""
+        forecast = controller.last.forecast
+        ids = np.asarray(info["people_track_ids"])
+        alive = np.asarray(info["people_active"], dtype=bool) & (ids >= 0)
+        match = (forecast.track_ids[:, None] == ids[None, :]) & alive[None, :] & forecast.fresh[:, None]
+        rows, people = np.nonzero(match)
+        if rows.size == 0:
+            return
+        truth = np.asarray(info["people_future"])[people]
+        steps = min(truth.shape[1], forecast.keypoints.shape[1] - 1)
+        errors = step_errors(forecast.keypoints[rows, 1 : steps + 1], truth[:, :steps])
+        self.ade.append(errors["tr"].mean(axis=1))
+        self.mpjpe.append(errors["global"].mean(axis=1))
+
+    def step(self, info: Mapping[str, Any]) -> None:
+        self.positions.append(np.asarray(info["robot_pose"][:2], dtype=np.float64))
+        self.clearances.append(_true_clearance(info, self.robot_radius_m))
+
+    def plan(self, controller: HumanAwareController) -> None:
+        self.compute_s.append(controller.last.compute_s)
+        self.predict_s.append(controller.last.predict_s)
+        self.infeasible += not controller.last.feasible
+
+
+def _mean(chunks: Sequence[np.ndarray]) -> float:
+    return float(np.concatenate(chunks).mean()) if chunks else math.nan
+
+
+def run_episode(
+    scenario: str | Path | Scenario,
+    predictor: str | Path | Predictor | Forecaster = "constant_velocity",
+    seed: int = 0,
+    drop_rate: float | None = None,
+    *,
+    jitter: Jitter | None = None,
+    time_limit_s: float | None = None,
+    config: PlannerConfig | None = None,
+    predictor_name: str | None = None,
+) -> EpisodeResult:
+    """One episode of ``scenario`` (a name in ``scenarios/``, a file or a :class:`Scenario`) and its metrics.
+
+    ``drop_rate`` replaces the sensor's whole-frame drop rate; ``jitter`` perturbs the people per seed;
+    ``time_limit_s`` replaces the scenario's time limit. The env is reset with ``seed``.
+    """
+    import time
+
+    start = time.perf_counter()
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario_file(str(scenario)))
+    if time_limit_s is not None:
+        base = base.model_copy(update={"time_limit_s": float(time_limit_s)})
+    episode = episode_scenario(base, seed, drop_rate, jitter)
+    config = config or PlannerConfig()
+    forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
+    controller = HumanAwareController.from_scenario(episode, forecaster, config)
+    env = make_env(episode, config.horizon_s)
+    try:
+        observation, info = env.reset(seed=seed)
+        scores = _Scores(info, config.robot_radius_m)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action = controller.act(observation, info)
+            scores.plan(controller)
+            scores.forecast_errors(controller, info)
+            observation, _, terminated, truncated, info = env.step(action)
+            scores.step(info)
+    finally:
+        env.close()
+    return _result(episode, predictor_name or forecaster.name, seed, info, scores, controller.dt_s, start)
+
+
+def _result(
+    scenario: Scenario,
+    predictor: str,
+    seed: int,
+    info: Mapping[str, Any],
+    scores: _Scores,
+    dt_s: float,
+    start_s: float,
+) -> EpisodeResult:
+    import time
+
+    human = bool(np.asarray(info["human_contact"]).any())
+    wall = bool(info["wall_contact"])
+    reached = bool(info["goal_reached"]) and not (human or wall)
+    outcome = "collision" if human else "wall" if wall else "goal" if reached else "timeout"
+    positions = np.stack(scores.positions)
+    steps = len(positions) - 1
+    clearances = np.asarray(scores.clearances)
+    jerk = np.linalg.norm(np.diff(positions, n=3, axis=0), axis=1) / dt_s**3
+    compute_ms = np.asarray(scores.compute_s) * 1e3
+    return EpisodeResult(
+        scenario=scenario.name,
+        predictor=predictor,
+        seed=int(seed),
+        drop_rate=float(scenario.sensor.drop_rate),
+        success=reached,
+        collision=human,
+        wall_collision=wall,
+        outcome=outcome,
+        min_clearance_m=float(clearances.min()),
+        intrusion_time_s=float((clearances[1:] < INTRUSION_DISTANCE_M).sum() * dt_s),
+        time_to_goal_s=float(info["time_s"]) if reached else math.nan,
+        path_length_m=float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+        mean_abs_jerk_mps3=float(jerk.mean()) if jerk.size else math.nan,
+        ade_tr_m=_mean(scores.ade),
+        mpjpe_global_m=_mean(scores.mpjpe),
+        forecasts=int(sum(len(a) for a in scores.ade)),
+        infeasible_fraction=scores.infeasible / max(steps, 1),
+        steps=steps,
+        sim_time_s=float(info["time_s"]),
+        controller_ms_mean=float(compute_ms.mean()) if compute_ms.size else math.nan,
+        controller_ms_p95=float(np.percentile(compute_ms, 95)) if compute_ms.size else math.nan,
+        predict_ms_mean=float(np.mean(scores.predict_s) * 1e3) if scores.predict_s else math.nan,
+        wall_s=time.perf_counter() - start_s,
+    )
+
+
+# --- sweeps ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """Everything one episode depends on (picklable, for worker processes)."""
+
+    scenario: str
+    predictor: str
+    seed: int
+    drop_rate: float
+    jitter: Jitter
+    time_limit_s: float | None
+    config: PlannerConfig
+
+
+_FORECASTERS: dict[str, Forecaster] = {}
+
+
+def predictor_label(spec: str) -> tuple[str, str]:
+    """``"uptor=path/to.pt"`` -> ``("uptor", "path/to.pt")``; a bare name is its own label."""
+    label, _, source = spec.partition("=")
+    return (label, source) if source else (spec, spec)
+
+
+def _forecaster(spec: str) -> Forecaster:
+    """The forecaster of a predictor spec, made once per process."""
+    if spec not in _FORECASTERS:
+        _FORECASTERS[spec] = make_forecaster(predictor_label(spec)[1])
+    return _FORECASTERS[spec]
+
+
+def _init_worker() -> None:
+    """One thread per worker for torch and BLAS, so that workers do not fight over the cores."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a declared dependency
+        return
+    torch.set_num_threads(1)
+
+
+def _run_task(task: EpisodeTask) -> EpisodeResult:
+    """Run one task, loading each predictor once per process."""
+    return run_episode(
+        task.scenario,
+        _forecaster(task.predictor),
+        task.seed,
+        task.drop_rate,
+        jitter=task.jitter,
+        time_limit_s=task.time_limit_s,
+        config=task.config,
+        predictor_name=predictor_label(task.predictor)[0],
+    )
+
+
+def suite_tasks(
+    suite: Suite,
+    predictors: Sequence[str],
+    drop_rates: Sequence[float],
+    seeds: Iterable[int],
+    config: PlannerConfig | None = None,
+) -> list[EpisodeTask]:
+    """Every (scenario, predictor, drop rate, seed) of a sweep, in a fixed order."""
+    config = config or PlannerConfig()
+    seeds = list(seeds)
+    return [
+        EpisodeTask(str(scenario_file(e.scenario)), p, s, float(r), suite.jitter, e.time_limit_s, config)
+        for e in suite.scenarios
+        for p in predictors
+        for r in drop_rates
+        for s in seeds
+    ]
+
+
+def run_suite(
+    suite: str | Suite,
+    predictors: Sequence[str],
+    drop_rates: Sequence[float] = (0.0,),
+    seeds: int | Iterable[int] = 1,
+    workers: int = 1,
+    *,
+    config: PlannerConfig | None = None,
+    progress: bool = True,
+) -> list[EpisodeResult]:
+    """Run every combination of a suite, in ``workers`` local processes (``forkserver``), with a progress bar.
+
+    ``predictors`` are names or checkpoint paths, optionally labelled (``uptor=path/to.pt``); ``seeds`` is a
+    count (seeds 0..n-1) or the seeds themselves. Results come back in task order.
+    """
+    from tqdm import tqdm
+
+    suite = load_suite(suite) if isinstance(suite, str) else suite
+    seeds = range(seeds) if isinstance(seeds, int) else seeds
+    for spec in predictors:  # fail before starting workers, e.g. on a missing checkpoint
+        _forecaster(spec)
+    tasks = suite_tasks(suite, predictors, drop_rates, seeds, config)
+    bar = tqdm(total=len(tasks), desc=f"closed loop ({suite.name})", unit="episode", disable=not progress)
+    results: list[EpisodeResult | None] = [None] * len(tasks)
+    if workers <= 1:
+        for i, task in enumerate(tasks):
+            results[i] = _run_task(task)
+            bar.update()
+    else:
+        method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+        context = multiprocessing.get_context(method)
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+            futures = {pool.submit(_run_task, task): i for i, task in enumerate(tasks)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update()
+    bar.close()
+    return [r for r in results if r is not None]

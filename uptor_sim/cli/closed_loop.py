@@ -1,0 +1,141 @@
+"""``uptor-sim bench closed-loop`` (predictors x drop rates x seeds of a suite) and ``uptor-sim run`` (one episode)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+DEFAULT_PREDICTORS = "none,constant_velocity,uptor,oracle"
+
+
+def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAction) -> None:
+    parser = bench.add_parser("closed-loop", help="the human-aware controller over a scenario suite, per predictor")
+    parser.add_argument("--suite", default="standard", help="suite name in scenarios/suites.yaml (default standard)")
+    parser.add_argument("--suites-file", type=Path, default=None, help="another suites file")
+    parser.add_argument(
+        "--predictors",
+        default=DEFAULT_PREDICTORS,
+        help="comma-separated: none, constant_velocity, uptor, oracle, a checkpoint path, or LABEL=PATH "
+        f"(default {DEFAULT_PREDICTORS})",
+    )
+    parser.add_argument("--drop-rates", default="0,0.2,0.5", help="comma-separated whole-frame drop rates")
+    parser.add_argument("--seeds", type=int, default=10, help="number of seeds per combination (0..n-1)")
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    parser.add_argument("--out", type=Path, default=Path("runs/closed_loop"), help="folder for results and report")
+    parser.set_defaults(func=_bench)
+
+    run = commands.add_parser("run", help="one closed-loop episode of a scenario with one predictor")
+    run.add_argument("scenario", help="a scenario name in scenarios/ or a scenario file")
+    run.add_argument(
+        "--predictor", default="constant_velocity", help="none, constant_velocity, uptor, oracle or a path"
+    )
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--drop-rate", type=float, default=None, help="replace the sensor's whole-frame drop rate")
+    run.add_argument("--out", type=Path, default=None, help="folder for episode.json")
+    run.add_argument("--rerun", type=Path, default=None, help="also write a rerun recording (.rrd) of the episode")
+    run.set_defaults(func=_run)
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"uptor-sim: {what}: expected comma-separated numbers, found {text!r}") from None
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite, predictor_label, run_suite
+    from uptor_sim.bench.report import (
+        evaluate_targets,
+        format_table,
+        format_targets,
+        save_results,
+        summarise,
+        write_report,
+    )
+
+    suite = load_suite(args.suite, args.suites_file or SUITES_FILE)
+    predictors = [p.strip() for p in args.predictors.split(",") if p.strip()]
+    drop_rates = _floats(args.drop_rates, "--drop-rates")
+    episodes = len(suite.scenarios) * len(predictors) * len(drop_rates) * args.seeds
+    grid = f"{len(suite.scenarios)} scenarios x {len(predictors)} predictors x {len(drop_rates)} drop rates"
+    print(f"suite {suite.name}: {grid} x {args.seeds} seeds = {episodes} episodes on {args.workers} workers")
+    start = time.perf_counter()
+    results = run_suite(suite, predictors, drop_rates, args.seeds, args.workers)
+    wall_s = time.perf_counter() - start
+    labels = [predictor_label(p)[0] for p in predictors]
+    meta = {
+        "suite": suite.name,
+        "predictors": predictors,
+        "drop_rates": drop_rates,
+        "seeds": list(range(args.seeds)),
+        "workers": args.workers,
+        "wall_s": round(wall_s, 1),
+        "command": "uptor-sim " + shlex.join(sys.argv[1:]) if sys.argv[0].endswith("uptor-sim") else "",
+        "predictor_roles": {label: label for label in labels},
+    }
+    rows = summarise(results)
+    print(f"\n{len(results)} episodes in {wall_s:.0f} s\n")
+    print(format_table(rows))
+    print("\n" + format_targets(evaluate_targets(rows)))
+    results_json = save_results(results, args.out / "results.json", meta)
+    (args.out / "summary.json").write_text(json.dumps({"meta": meta, "rows": _finite(rows)}, indent=1))
+    report = write_report(results, args.out, meta)
+    print(f"\nwrote {results_json}, {args.out / 'summary.json'}, {report} and its plots")
+    return 0
+
+
+def _finite(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows with NaN and inf replaced by None (strict JSON)."""
+    return [{k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()} for row in rows]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from uptor_sim.bench.closed_loop import run_episode
+
+    result = run_episode(args.scenario, args.predictor, args.seed, args.drop_rate)
+    record = result.to_dict()
+    width = max(len(k) for k in record)
+    for key, value in record.items():
+        print(f"{key:<{width}}  {value:.3f}" if isinstance(value, float) else f"{key:<{width}}  {value}")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "episode.json").write_text(json.dumps(record, indent=1))
+        print(f"wrote {args.out / 'episode.json'}")
+    if args.rerun is not None:
+        path = _record(args)
+        print(f"wrote {path}" if path else "rerun recording unavailable: uptor_sim.viz.rerun is not installed")
+    return 0
+
+
+def _record(args: argparse.Namespace) -> Path | None:
+    """Replay the same seeded episode through ``uptor_sim.viz.rerun.record_episode`` into ``args.rerun``."""
+    if importlib.util.find_spec("uptor_sim.viz.rerun") is None:
+        return None
+    from uptor_sim.bench.closed_loop import episode_scenario, make_env, scenario_file
+    from uptor_sim.control.planner import HumanAwareController, PlannerConfig
+    from uptor_sim.sim.scenario import load_scenario
+    from uptor_sim.viz.rerun import PolicyStep, record_episode
+
+    config = PlannerConfig()
+    scenario = episode_scenario(load_scenario(scenario_file(args.scenario)), args.seed, args.drop_rate)
+    controller = HumanAwareController.from_scenario(scenario, args.predictor, config)
+    env = make_env(scenario, config.horizon_s)
+
+    def policy(observation: dict, info: dict) -> PolicyStep:
+        action = controller.act(observation, info)
+        step = controller.last
+        return PolicyStep(action, forecast=step.forecast, scalars={"controller_ms": step.compute_s * 1e3})
+
+    try:
+        record_episode(args.rerun, env, policy, scenario=scenario, seed=args.seed)
+    finally:
+        env.close()
+    return args.rerun
