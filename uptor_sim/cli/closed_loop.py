@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import shlex
@@ -110,15 +109,12 @@ def _run(args: argparse.Namespace) -> int:
         (args.out / "episode.json").write_text(json.dumps(record, indent=1))
         print(f"wrote {args.out / 'episode.json'}")
     if args.rerun is not None:
-        path = _record(args)
-        print(f"wrote {path}" if path else "rerun recording unavailable: uptor_sim.viz.rerun is not installed")
+        print(f"wrote {_record(args)}")
     return 0
 
 
-def _record(args: argparse.Namespace) -> Path | None:
+def _record(args: argparse.Namespace) -> Path:
     """Replay the same seeded episode through ``uptor_sim.viz.rerun.record_episode`` into ``args.rerun``."""
-    if importlib.util.find_spec("uptor_sim.viz.rerun") is None:
-        return None
     from uptor_sim.bench.closed_loop import episode_scenario, make_env, scenario_file
     from uptor_sim.control.planner import HumanAwareController, PlannerConfig
     from uptor_sim.sim.scenario import load_scenario

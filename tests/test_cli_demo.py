@@ -1,0 +1,19 @@
+"""`uptor-sim demo` without data stops with a message naming UPTOR_SIM_DATA and the fetch command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from uptor_sim.cli import main
+
+
+def test_demo_without_data_names_the_variable_and_fetch(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("UPTOR_SIM_DATA", str(tmp_path / "missing"))
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 2
+    out = capsys.readouterr().out
+    assert "UPTOR_SIM_DATA" in out and "uptor-sim data fetch cmu" in out
+    assert not (tmp_path / "demo").exists()
