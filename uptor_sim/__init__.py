@@ -51,6 +51,18 @@ _PUBLIC: dict[str, str] = {
     "KeypointSensor": "uptor_sim.sim.sensor",
     "HumanNavEnv": "uptor_sim.envs.nav",
     "RewardConfig": "uptor_sim.envs.nav",
+    # control and benchmark
+    "clearance": "uptor_sim.control.geometry",
+    "HumanAwareController": "uptor_sim.control.planner",
+    "PlannerConfig": "uptor_sim.control.planner",
+    "run_episode": "uptor_sim.bench.closed_loop",
+    "run_suite": "uptor_sim.bench.closed_loop",
+    # visualisation
+    "EpisodeRecorder": "uptor_sim.viz.rerun",
+    "record_episode": "uptor_sim.viz.rerun",
+    "record_forecast_windows": "uptor_sim.viz.rerun",
+    "plot_episode_topdown": "uptor_sim.viz.plots",
+    "plot_forecast_strip": "uptor_sim.viz.plots",
 }
 
 __all__ = ["__version__", *_PUBLIC]
