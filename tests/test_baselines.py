@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, root_velocity, zero_velocity
 
 
 def _moving_history() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -54,3 +54,21 @@ def test_constant_velocity_with_one_or_no_valid_frame() -> None:
     pred = constant_velocity(keypoints, valid, times, future)
     np.testing.assert_allclose(pred[0], np.broadcast_to(keypoints[0, 3], (2, 2, 3)), atol=1e-6)
     assert np.all(pred[1] == 0.0) and np.all(np.isfinite(pred))
+
+
+def test_constant_velocity_fits_the_window_so_noise_is_not_amplified() -> None:
+    rng = np.random.default_rng(0)
+    times = np.arange(15)[None] / 15.0  # a 15 Hz sensor
+    truth = np.array([1.2, 0.4, 0.0])
+    keypoints = (times[0, :, None] * truth)[None, :, None, :] + rng.normal(0, 0.03, (200, 15, 1, 3))
+    times = np.broadcast_to(times, (200, 15))
+    valid = np.ones((200, 15), dtype=bool)
+    fitted = root_velocity(keypoints[..., 0, :], valid, times)
+    two_frames = root_velocity(keypoints[..., 0, :], valid, times, window_s=0.0)
+    error_fit = np.linalg.norm(fitted[:, :2] - truth[:2], axis=1).mean()
+    error_two = np.linalg.norm(two_frames[:, :2] - truth[:2], axis=1).mean()
+    assert error_fit < 0.25 * error_two
+    assert np.all(fitted[:, 2] == 0.0)
+    # on exact data both read the true velocity
+    exact = root_velocity((times[..., None] * truth)[:1], valid[:1], times[:1])
+    np.testing.assert_allclose(exact[0], truth, atol=1e-9)
