@@ -39,6 +39,7 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
     run.add_argument("--drop-rate", type=float, default=None, help="replace the sensor's whole-frame drop rate")
     run.add_argument("--out", type=Path, default=None, help="folder for episode.json")
     run.add_argument("--rerun", type=Path, default=None, help="also write a rerun recording (.rrd) of the episode")
+    run.add_argument("--plot", type=Path, default=None, help="also write a top-down plot (.png) of the episode")
     run.set_defaults(func=_run)
 
 
@@ -108,21 +109,31 @@ def _run(args: argparse.Namespace) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "episode.json").write_text(json.dumps(record, indent=1))
         print(f"wrote {args.out / 'episode.json'}")
-    if args.rerun is not None:
-        print(f"wrote {_record(args)}")
+    if args.rerun is not None or args.plot is not None:
+        trace, scenario = replay_episode(args.scenario, args.predictor, args.seed, args.drop_rate, args.rerun)
+        if args.rerun is not None:
+            print(f"wrote {args.rerun}")
+        if args.plot is not None:
+            print(f"wrote {plot_trace(args.plot, trace, scenario, args.predictor, args.seed)}")
     return 0
 
 
-def _record(args: argparse.Namespace) -> Path:
-    """Replay the same seeded episode through ``uptor_sim.viz.rerun.record_episode`` into ``args.rerun``."""
+def replay_episode(
+    scenario_ref: str, predictor: str, seed: int, drop_rate: float | None, rrd_path: Path | None
+) -> tuple[Any, Any]:
+    """Run the seeded episode again through ``record_episode`` (recording it when ``rrd_path`` is given).
+
+    Returns the episode's trace and its scenario. The replay computes exactly what ``run_episode`` did:
+    same scenario, seed and controller; logging only reads.
+    """
     from uptor_sim.bench.closed_loop import episode_scenario, make_env, scenario_file
     from uptor_sim.control.planner import HumanAwareController, PlannerConfig
     from uptor_sim.sim.scenario import load_scenario
     from uptor_sim.viz.rerun import PolicyStep, record_episode
 
     config = PlannerConfig()
-    scenario = episode_scenario(load_scenario(scenario_file(args.scenario)), args.seed, args.drop_rate)
-    controller = HumanAwareController.from_scenario(scenario, args.predictor, config)
+    scenario = episode_scenario(load_scenario(scenario_file(scenario_ref)), seed, drop_rate)
+    controller = HumanAwareController.from_scenario(scenario, predictor, config)
     env = make_env(scenario, config.horizon_s)
 
     def policy(observation: dict, info: dict) -> PolicyStep:
@@ -131,7 +142,16 @@ def _record(args: argparse.Namespace) -> Path:
         return PolicyStep(action, forecast=step.forecast, scalars={"controller_ms": step.compute_s * 1e3})
 
     try:
-        record_episode(args.rerun, env, policy, scenario=scenario, seed=args.seed)
+        trace = record_episode(rrd_path, env, policy, scenario=scenario, seed=seed)
     finally:
         env.close()
-    return args.rerun
+    return trace, scenario
+
+
+def plot_trace(path: Path, trace: Any, scenario: Any, predictor: str, seed: int) -> Path:
+    """The episode from above, with the closest approach marked."""
+    from uptor_sim.viz.plots import plot_episode_topdown
+
+    return plot_episode_topdown(path, trace.robot_pose[:, :2], list(trace.people_root_xy), scenario.arena,
+                                trace.closest_approach(), goal_xy=(scenario.robot.goal.x, scenario.robot.goal.y),
+                                title=f"{scenario.name}, {predictor} predictor, seed {seed}")  # fmt: skip

@@ -127,32 +127,13 @@ def _closed_loop_stage(out_dir: Path, seeds: int, workers: int) -> dict[str, Any
 
 def _recording_stage(out_dir: Path) -> dict[str, Any]:
     """One UPTor episode recorded for rerun, and its top-down plot with the closest approach marked."""
-    from uptor_sim.bench.closed_loop import episode_scenario, make_env, scenario_file
-    from uptor_sim.control.planner import HumanAwareController, PlannerConfig
-    from uptor_sim.sim.scenario import load_scenario
-    from uptor_sim.viz.plots import plot_episode_topdown
-    from uptor_sim.viz.rerun import PolicyStep, record_episode
+    from uptor_sim.cli.closed_loop import plot_trace, replay_episode
 
     name, predictor, seed = RECORDED
     print(f"\n== 4/4 recording: scenario {name!r} with the {predictor} predictor, seed {seed}")
-    config = PlannerConfig()
-    scenario = episode_scenario(load_scenario(scenario_file(name)), seed, None)
-    controller = HumanAwareController.from_scenario(scenario, predictor, config)
-    env = make_env(scenario, config.horizon_s)
-
-    def policy(observation: dict, info: dict) -> PolicyStep:
-        action = controller.act(observation, info)
-        return PolicyStep(action, forecast=controller.last.forecast)
-
     rrd = out_dir / f"{name}_{predictor}.rrd"
-    try:
-        trace = record_episode(rrd, env, policy, scenario=scenario, seed=seed)
-    finally:
-        env.close()
+    trace, scenario = replay_episode(name, predictor, seed, None, rrd)
+    plot = plot_trace(out_dir / f"{name}_{predictor}_topdown.png", trace, scenario, predictor, seed)
     closest = trace.closest_approach()
-    plot = plot_episode_topdown(out_dir / f"{name}_{predictor}_topdown.png", trace.robot_pose[:, :2],
-                                list(trace.people_root_xy), scenario.arena, closest,
-                                goal_xy=(scenario.robot.goal.x, scenario.robot.goal.y),
-                                title=f"{name}, {predictor} predictor, seed {seed}")  # fmt: skip
     print(f"   {len(trace.times_s)} steps, closest approach {closest.clearance_m:.2f} m at {closest.time_s:.1f} s")
     return {"rrd": str(rrd), "plot": str(plot), "closest_clearance_m": float(closest.clearance_m)}
