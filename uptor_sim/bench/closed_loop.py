@@ -260,6 +260,21 @@ def _mean(chunks: Sequence[np.ndarray]) -> float:
     return float(np.concatenate(chunks).mean()) if chunks else math.nan
 
 
+def prepare_episode(
+    scenario: str | Path | Scenario,
+    seed: int,
+    drop_rate: float | None = None,
+    *,
+    jitter: Jitter | None = None,
+    time_limit_s: float | None = None,
+) -> Scenario:
+    """The scenario one episode runs: loaded if named, its time limit replaced, then jittered for the seed."""
+    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario_file(str(scenario)))
+    if time_limit_s is not None:
+        base = base.model_copy(update={"time_limit_s": float(time_limit_s)})
+    return episode_scenario(base, seed, drop_rate, jitter)
+
+
 def run_episode(
     scenario: str | Path | Scenario,
     predictor: str | Path | Predictor | Forecaster = "constant_velocity",
@@ -279,10 +294,7 @@ def run_episode(
     import time
 
     start = time.perf_counter()
-    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario_file(str(scenario)))
-    if time_limit_s is not None:
-        base = base.model_copy(update={"time_limit_s": float(time_limit_s)})
-    episode = episode_scenario(base, seed, drop_rate, jitter)
+    episode = prepare_episode(scenario, seed, drop_rate, jitter=jitter, time_limit_s=time_limit_s)
     config = config or PlannerConfig()
     forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
     controller = HumanAwareController.from_scenario(episode, forecaster, config)

@@ -28,6 +28,12 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
     parser.add_argument("--seeds", type=int, default=10, help="number of seeds per combination (0..n-1)")
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     parser.add_argument("--out", type=Path, default=Path("runs/closed_loop"), help="folder for results and report")
+    parser.add_argument(
+        "--rerun-episodes",
+        type=int,
+        default=0,
+        help="record the N episodes with the least clearance to OUT/episodes/*.rrd (default 0)",
+    )
     parser.set_defaults(func=_bench)
 
     run = commands.add_parser("run", help="one closed-loop episode of a scenario with one predictor")
@@ -89,7 +95,28 @@ def _bench(args: argparse.Namespace) -> int:
     (args.out / "summary.json").write_text(json.dumps({"meta": meta, "rows": _finite(rows)}, indent=1))
     report = write_report(results, args.out, meta)
     print(f"\nwrote {results_json}, {args.out / 'summary.json'}, {report} and its plots")
+    for path in _record_closest(results, suite, predictors, args.rerun_episodes, args.out / "episodes"):
+        print(f"wrote {path}")
     return 0
+
+
+def _record_closest(results: list, suite: Any, predictors: list[str], count: int, out_dir: Path) -> list[Path]:
+    """Replay and record the ``count`` episodes whose minimum clearance was smallest (the closest calls)."""
+    from uptor_sim.bench.closed_loop import predictor_label
+
+    specs = {predictor_label(p)[0]: p for p in predictors}
+    entries = {Path(e.scenario).stem: e for e in suite.scenarios}
+    written = []
+    for result in sorted(results, key=lambda r: r.min_clearance_m)[: max(count, 0)]:
+        entry = entries[Path(result.scenario).stem]
+        path = (
+            out_dir / f"{Path(result.scenario).stem}_{result.predictor}_drop{result.drop_rate:g}_seed{result.seed}.rrd"
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        replay_episode(entry.scenario, specs[result.predictor], result.seed, result.drop_rate, path,
+                       jitter=suite.jitter, time_limit_s=entry.time_limit_s)  # fmt: skip
+        written.append(path)
+    return written
 
 
 def _finite(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -119,20 +146,26 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def replay_episode(
-    scenario_ref: str, predictor: str, seed: int, drop_rate: float | None, rrd_path: Path | None
+    scenario_ref: str,
+    predictor: str,
+    seed: int,
+    drop_rate: float | None,
+    rrd_path: Path | None,
+    *,
+    jitter: Any = None,
+    time_limit_s: float | None = None,
 ) -> tuple[Any, Any]:
     """Run the seeded episode again through ``record_episode`` (recording it when ``rrd_path`` is given).
 
-    Returns the episode's trace and its scenario. The replay computes exactly what ``run_episode`` did:
-    same scenario, seed and controller; logging only reads.
+    Returns the episode's trace and its scenario. The replay computes exactly what ``run_episode`` did with
+    the same arguments: same scenario, jitter, seed and controller; logging only reads.
     """
-    from uptor_sim.bench.closed_loop import episode_scenario, make_env, scenario_file
+    from uptor_sim.bench.closed_loop import make_env, prepare_episode
     from uptor_sim.control.planner import HumanAwareController, PlannerConfig
-    from uptor_sim.sim.scenario import load_scenario
     from uptor_sim.viz.rerun import PolicyStep, record_episode
 
     config = PlannerConfig()
-    scenario = episode_scenario(load_scenario(scenario_file(scenario_ref)), seed, drop_rate)
+    scenario = prepare_episode(scenario_ref, seed, drop_rate, jitter=jitter, time_limit_s=time_limit_s)
     controller = HumanAwareController.from_scenario(scenario, predictor, config)
     env = make_env(scenario, config.horizon_s)
 
