@@ -58,14 +58,6 @@ def _floats(text: str, what: str) -> list[float]:
 
 def _bench(args: argparse.Namespace) -> int:
     from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite, predictor_label, run_suite
-    from uptor_sim.bench.report import (
-        evaluate_targets,
-        format_table,
-        format_targets,
-        save_results,
-        summarise,
-        write_report,
-    )
 
     suite = load_suite(args.suite, args.suites_file or SUITES_FILE)
     predictors = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -87,14 +79,9 @@ def _bench(args: argparse.Namespace) -> int:
         "command": "uptor-sim " + shlex.join(sys.argv[1:]) if sys.argv[0].endswith("uptor-sim") else "",
         "predictor_roles": {label: label for label in labels},
     }
-    rows = summarise(results)
     print(f"\n{len(results)} episodes in {wall_s:.0f} s\n")
-    print(format_table(rows))
-    print("\n" + format_targets(evaluate_targets(rows)))
-    results_json = save_results(results, args.out / "results.json", meta)
-    (args.out / "summary.json").write_text(json.dumps({"meta": meta, "rows": _finite(rows)}, indent=1))
-    report = write_report(results, args.out, meta)
-    print(f"\nwrote {results_json}, {args.out / 'summary.json'}, {report} and its plots")
+    report = report_results(results, args.out, meta)
+    print(f"\nwrote {args.out / 'results.json'}, {args.out / 'summary.json'}, {report} and its plots")
     for path in _record_closest(results, suite, predictors, args.rerun_episodes, args.out / "episodes"):
         print(f"wrote {path}")
     return 0
@@ -117,6 +104,25 @@ def _record_closest(results: list, suite: Any, predictors: list[str], count: int
                        jitter=suite.jitter, time_limit_s=entry.time_limit_s)  # fmt: skip
         written.append(path)
     return written
+
+
+def report_results(results: list, out_dir: Path, meta: dict[str, Any]) -> Path:
+    """Print the table and the targets; write results.json, summary.json, report.md and its plots to ``out_dir``."""
+    from uptor_sim.bench.report import (
+        evaluate_targets,
+        format_table,
+        format_targets,
+        save_results,
+        summarise,
+        write_report,
+    )
+
+    rows = summarise(results)
+    print(format_table(rows))
+    print("\n" + format_targets(evaluate_targets(rows)))
+    save_results(results, out_dir / "results.json", meta)
+    (out_dir / "summary.json").write_text(json.dumps({"meta": meta, "rows": _finite(rows)}, indent=1))
+    return write_report(results, out_dir, meta)
 
 
 def _finite(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

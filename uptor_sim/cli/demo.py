@@ -98,14 +98,7 @@ def _forecast_stage(out_dir: Path) -> dict[str, Any]:
 def _closed_loop_stage(out_dir: Path, seeds: int, workers: int) -> dict[str, Any]:
     """The short ``demo`` suite for every predictor, clean and with half the sensor frames dropped."""
     from uptor_sim.bench.closed_loop import load_suite, run_suite
-    from uptor_sim.bench.report import (
-        evaluate_targets,
-        format_table,
-        format_targets,
-        save_results,
-        summarise,
-        write_report,
-    )
+    from uptor_sim.cli.closed_loop import report_results
 
     suite = load_suite("demo")
     count = len(suite.scenarios) * len(PREDICTORS) * len(DROP_RATES) * seeds
@@ -116,11 +109,7 @@ def _closed_loop_stage(out_dir: Path, seeds: int, workers: int) -> dict[str, Any
     results = run_suite(suite, list(PREDICTORS), list(DROP_RATES), seeds, workers)
     meta = {"suite": suite.name, "predictors": list(PREDICTORS), "drop_rates": list(DROP_RATES),
             "seeds": list(range(seeds)), "workers": workers, "command": "uptor-sim demo"}  # fmt: skip
-    rows = summarise(results)
-    print(format_table(rows))
-    print(format_targets(evaluate_targets(rows)))
-    save_results(results, out_dir / "results.json", meta)
-    report = write_report(results, out_dir, meta)
+    report = report_results(results, out_dir, meta)
     plots = sorted(str(p) for p in out_dir.glob("*.png"))
     return {"episodes": len(results), "report": str(report), "plots": plots, "results": str(out_dir / "results.json")}
 
