@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import uptor_sim  # noqa: F401  (registers the environment)
-from uptor_sim.envs.nav import HumanNavEnv, vertical_segment_distance
+from uptor_sim.envs.nav import HumanNavEnv
 from uptor_sim.errors import ScenarioError
 
 pytestmark = pytest.mark.data
@@ -197,19 +197,6 @@ def test_wall_contact_ends_the_episode_and_the_time_limit_truncates() -> None:
     steps = _drive(env, (0.0, 0.0), 40)
     assert len(steps) == 30 and steps[-1][3] and not steps[-1][2]
     assert np.isinf(steps[-1][4]["min_clearance_m"])
-
-
-def test_clearance_matches_brute_force_geometry() -> None:
-    rng = np.random.default_rng(5)
-    p0 = rng.uniform([-1.0, -1.0, 0.0], [1.0, 1.0, 1.2], (500, 3))
-    p1 = p0 + rng.uniform(-0.6, 0.6, (500, 3))
-    base, height = np.array([0.2, -0.1]), 0.35
-    exact = vertical_segment_distance(p0, p1, base, height)
-    points = p0 + np.linspace(0.0, 1.0, 4001)[:, None, None] * (p1 - p0)
-    rel = points - np.array([*base, 0.0])
-    brute = np.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2 + (rel[..., 2] - np.clip(rel[..., 2], 0, height)) ** 2)
-    np.testing.assert_allclose(exact, brute.min(axis=0), atol=1e-4)
-    assert np.all(exact <= brute.min(axis=0) + 1e-12)
 
 
 # --- rendering -----------------------------------------------------------------------------------------

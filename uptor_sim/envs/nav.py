@@ -23,6 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from uptor_sim.control.geometry import vertical_segment_distance
 from uptor_sim.errors import ScenarioError, UptorSimError
 from uptor_sim.sim.humans import People
 from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, Robot
@@ -31,7 +32,7 @@ from uptor_sim.sim.scene import GROUP_HUMANS, GROUP_STATIC, Scene, build_scene
 from uptor_sim.sim.sensor import KeypointSensor, RayOccluder, SensorConfig, SensorHistory, sensor_pose
 from uptor_sim.skeletons import get_skeleton, joint_map
 
-__all__ = ["HumanNavEnv", "RewardConfig", "vertical_segment_distance"]
+__all__ = ["HumanNavEnv", "RewardConfig"]
 
 _LOG = logging.getLogger(__name__)
 POSITION_BOUND_M = 1000.0  # bound of every position in the observation space (Box limits must be finite)
@@ -59,27 +60,6 @@ class RewardConfig(BaseModel):
     clearance_per_m_s: float = Field(2.0, ge=0.0, description="penalty per metre under comfort, per second")
     time_per_s: float = Field(0.1, ge=0.0, description="penalty per second of sim time")
     goal_bonus: float = Field(10.0, description="reward on reaching the goal (ends the episode)")
-
-
-# --- geometry: bone segments against the robot's vertical axis (vectorised) -------------------------------
-
-
-def vertical_segment_distance(p0: np.ndarray, p1: np.ndarray, base_xy_m: np.ndarray, height_m: float) -> np.ndarray:
-    """``[N]`` shortest distance from segments ``p0-p1`` (``[N, 3]``) to the vertical segment from
-    ``(base_xy_m, 0)`` to ``(base_xy_m, height_m)``, by the closed form for two segments."""
-    px, py, pz = p0[:, 0] - base_xy_m[0], p0[:, 1] - base_xy_m[1], p0[:, 2]
-    dx, dy, dz = p1[:, 0] - p0[:, 0], p1[:, 1] - p0[:, 1], p1[:, 2] - p0[:, 2]
-    horizontal = dx * dx + dy * dy
-    length2 = np.maximum(horizontal + dz * dz, 1e-12)
-    along = dx * px + dy * py + dz * pz
-    # closest point to the axis's line, then clamped against its ends where it falls below or above them
-    s = np.clip(-(dx * px + dy * py) / np.maximum(horizontal, 1e-12), 0.0, 1.0)
-    z = pz + s * dz
-    s = np.where(z < 0.0, np.clip(-along / length2, 0.0, 1.0), s)
-    s = np.where(z > height_m, np.clip((dz * height_m - along) / length2, 0.0, 1.0), s)
-    gx, gy, gz = px + s * dx, py + s * dy, pz + s * dz
-    gz -= np.clip(gz, 0.0, height_m)
-    return np.sqrt(gx * gx + gy * gy + gz * gz)
 
 
 # --- the environment -------------------------------------------------------------------------------------
@@ -369,7 +349,7 @@ class HumanNavEnv(gym.Env):
         """
         x, y, _ = self._robot.pose
         ends = self._joints.reshape(-1, 3)[self._flat_bones]
-        axis = vertical_segment_distance(ends[:, 0], ends[:, 1], (x, y), self._robot_height_m)
+        axis = vertical_segment_distance(np.array([x, y]), (0.0, self._robot_height_m), ends[:, 0], ends[:, 1])
         gap = axis.reshape(self._bone_mask.shape) - self._people.radii_m - FOOTPRINT_RADIUS_M
         gap = np.where(self._bone_mask, gap, np.inf).min(axis=1, initial=np.inf)
         return np.where(self._active, gap, np.inf)
