@@ -57,7 +57,7 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite, predictor_label, run_suite
+    from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite, run_suite
 
     suite = load_suite(args.suite, args.suites_file or SUITES_FILE)
     predictors = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -68,7 +68,6 @@ def _bench(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     results = run_suite(suite, predictors, drop_rates, args.seeds, args.workers)
     wall_s = time.perf_counter() - start
-    labels = [predictor_label(p)[0] for p in predictors]
     meta = {
         "suite": suite.name,
         "predictors": predictors,
@@ -77,7 +76,6 @@ def _bench(args: argparse.Namespace) -> int:
         "workers": args.workers,
         "wall_s": round(wall_s, 1),
         "command": "uptor-sim " + shlex.join(sys.argv[1:]) if sys.argv[0].endswith("uptor-sim") else "",
-        "predictor_roles": {label: label for label in labels},
     }
     print(f"\n{len(results)} episodes in {wall_s:.0f} s\n")
     report = report_results(results, args.out, meta)
