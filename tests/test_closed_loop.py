@@ -19,9 +19,9 @@ from uptor_sim.bench.closed_loop import (
     load_suite,
     make_env,
     run_episode,
-    run_suite,
 )
 from uptor_sim.bench.report import evaluate_targets, load_results, save_results, summarise, write_report
+from uptor_sim.bench.sweep import run_suite
 from uptor_sim.cli import main
 from uptor_sim.control.geometry import body_capsules, person_clearance
 from uptor_sim.control.planner import NAV17_RADII_M

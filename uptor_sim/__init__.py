@@ -56,7 +56,7 @@ _PUBLIC: dict[str, str] = {
     "HumanAwareController": "uptor_sim.control.planner",
     "PlannerConfig": "uptor_sim.control.planner",
     "run_episode": "uptor_sim.bench.closed_loop",
-    "run_suite": "uptor_sim.bench.closed_loop",
+    "run_suite": "uptor_sim.bench.sweep",
     # visualisation
     "EpisodeRecorder": "uptor_sim.viz.rerun",
     "record_episode": "uptor_sim.viz.rerun",

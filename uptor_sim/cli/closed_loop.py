@@ -57,7 +57,8 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite, run_suite
+    from uptor_sim.bench.closed_loop import SUITES_FILE, load_suite
+    from uptor_sim.bench.sweep import run_suite
 
     suite = load_suite(args.suite, args.suites_file or SUITES_FILE)
     predictors = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -87,7 +88,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _record_closest(results: list, suite: Any, predictors: list[str], count: int, out_dir: Path) -> list[Path]:
     """Replay and record the ``count`` episodes whose minimum clearance was smallest (the closest calls)."""
-    from uptor_sim.bench.closed_loop import predictor_label
+    from uptor_sim.bench.sweep import predictor_label
 
     specs = {predictor_label(p)[0]: p for p in predictors}
     entries = {Path(e.scenario).stem: e for e in suite.scenarios}

@@ -97,7 +97,8 @@ def _forecast_stage(out_dir: Path) -> dict[str, Any]:
 
 def _closed_loop_stage(out_dir: Path, seeds: int, workers: int) -> dict[str, Any]:
     """The short ``demo`` suite for every predictor, clean and with half the sensor frames dropped."""
-    from uptor_sim.bench.closed_loop import load_suite, run_suite
+    from uptor_sim.bench.closed_loop import load_suite
+    from uptor_sim.bench.sweep import run_suite
     from uptor_sim.cli.closed_loop import report_results
 
     suite = load_suite("demo")
