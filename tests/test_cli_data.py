@@ -79,7 +79,7 @@ def test_export_darko_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[s
     path = _write_walker(tmp_path / "walker.bvh")
     out = tmp_path / "darko"
     assert main(["data", "export-darko", str(path), str(out), "--units-m", "0.01", "--trial", "7"]) == 0
-    split = split_of(load_clip(path, units_m=0.01).meta.clip_id).capitalize()
+    split = split_of(load_clip(path, units_m=0.01).meta.clip_id, "trials").capitalize()
     assert f"split {split.lower()}" in capsys.readouterr().out
     exported = load_clip(out / split / "7.npy")
     original = load_clip(path, units_m=0.01)
@@ -98,8 +98,7 @@ def test_list_on_a_synthetic_root(tmp_path: Path, capsys: pytest.CaptureFixture[
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["clip", "activity", "locomotion", "split", "style", "description"]
     assert lines[2].split()[:3] == ["cmu:07_01", "walk", "yes"] and lines[3].split()[:3] == ["cmu:07_02", "other", "no"]
-    tests = [split_of("cmu:07_01"), split_of("cmu:07_02")].count("test")
-    assert lines[-1] == f"2 clips: {2 - tests} train, {tests} test"
+    assert lines[-1] == "2 clips (subjects split): 2 train, 0 val, 0 test"  # subject 07 is a training subject
     assert main(["data", "list", "--root", str(tmp_path), "--locomotion", "--json"]) == 0
     (entry,) = json.loads(capsys.readouterr().out)
     assert entry["clip_id"] == "cmu:07_01" and entry["path"] == str(tmp_path / "cmu" / "bvh" / "07" / "07_01.bvh")
@@ -120,7 +119,7 @@ def test_list_locomotion_test_split(data_root: Path, capsys: pytest.CaptureFixtu
     assert main(["data", "list", "--source", "cmu", "--locomotion", "--split", "test", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
     expected = {e.clip_id for e in catalog("cmu", root=data_root, locomotion_only=True, split="test")}
-    assert {e["clip_id"] for e in listed} == expected and "cmu:09_12" in expected
+    assert {e["clip_id"] for e in listed} == expected and "cmu:08_01" in expected and "cmu:09_12" not in expected
     assert all(e["locomotion"] and e["split"] == "test" for e in listed)
 
 

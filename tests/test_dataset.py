@@ -162,7 +162,11 @@ def test_test_clips_never_reach_training() -> None:
     protocol = get_protocol("nav-2s")
     clip = phase_clip(walking_clip(30.0, 4.0, clip_id="cmu:09_12"), protocol, split="train")
     with pytest.raises(UptorSimError, match="may not reach training"):
-        check_train_clips([clip])  # the split rule puts cmu:09_12 in the test split, whatever the label says
+        check_train_clips([clip])  # the trial split puts cmu:09_12 in test, whatever the label says
+    new_person = phase_clip(walking_clip(30.0, 4.0, clip_id="cmu:08_01"), protocol, split="train")
+    with pytest.raises(UptorSimError, match="may not reach training"):
+        check_train_clips([new_person])  # subject 08 is a test subject
+    check_train_clips([phase_clip(walking_clip(30.0, 4.0, clip_id="cmu:07_01"), protocol, split="train")])
     labelled = phase_clip(walking_clip(30.0, 4.0, clip_id="synthetic:x"), protocol, split="test")
     with pytest.raises(UptorSimError, match="may not reach training"):
         check_train_clips([labelled])

@@ -9,9 +9,13 @@ from pathlib import Path
 import pytest
 
 from uptor_sim.errors import DataFormatError, DataNotFoundError, UptorSimError
-from uptor_sim.motion.sources import FETCH_HINT, catalog, data_root, split_of, tag_bandai, tag_cmu
+from uptor_sim.motion.sources import FETCH_HINT, catalog, data_root, fold_of, split_of, tag_bandai, tag_cmu
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "data.md"
+D1_STYLES = (
+    "active", "angry", "childish", "chimpira", "feminine", "giant", "happy", "masculinity", "musical", "normal",
+    "not-confident", "old", "proud", "sad", "tired",
+)  # fmt: skip
 
 # The locomotion trials among the 98 shipped CMU files, as the data README states them.
 README_LOCOMOTION = {
@@ -164,8 +168,12 @@ def test_catalog_bad_input(tmp_path: Path) -> None:
         catalog("bandai", root=odd)
     with pytest.raises(UptorSimError, match="unknown source 'mocap'"):
         catalog("mocap", root=root)
-    with pytest.raises(UptorSimError, match="unknown split 'val'"):
-        catalog("cmu", root=root, split="val")
+    with pytest.raises(UptorSimError, match="unknown split 'dev'"):
+        catalog("cmu", root=root, split="dev")
+    with pytest.raises(UptorSimError, match=r"unknown split 'val'; expected train or test \(scheme trials\)"):
+        catalog("cmu", root=root, split="val", scheme="trials")
+    with pytest.raises(UptorSimError, match="unknown split scheme 'people'"):
+        catalog("cmu", root=root, scheme="people")
     with pytest.raises(DataNotFoundError, match=r"data root .* is not a folder"):
         catalog("cmu", root=tmp_path / "nowhere")
     with pytest.raises(DataNotFoundError, match="Bandai folder"):
@@ -175,22 +183,50 @@ def test_catalog_bad_input(tmp_path: Path) -> None:
 # --- splits ------------------------------------------------------------------------------------------
 
 
-def test_split_of_is_deterministic_and_pinned() -> None:
+def test_trial_split_is_deterministic_and_pinned() -> None:
     ids = [f"cmu:{s:02d}_{t:02d}" for s in range(1, 40) for t in range(1, 30)]
-    assert [split_of(i) for i in ids] == [split_of(i) for i in ids]
+    assert [split_of(i, "trials") for i in ids] == [split_of(i, "trials") for i in ids]
     # Published assignments: a change here moves clips between splits and invalidates reported results.
-    assert split_of("cmu:07_05") == "test" and split_of("cmu:07_01") == "train"
-    assert split_of("cmu:09_12") == "test" and split_of("cmu:09_01") == "train"
-    assert split_of("bandai:dataset-1_dash_giant_001") == "test"
-    assert split_of("bandai:dataset-1_dash_normal_001") == "train"
-    test_fraction = sum(split_of(i) == "test" for i in ids) / len(ids)
+    assert split_of("cmu:07_05", "trials") == "test" and split_of("cmu:07_01", "trials") == "train"
+    assert split_of("cmu:09_12", "trials") == "test" and split_of("cmu:09_01", "trials") == "train"
+    assert split_of("bandai:dataset-1_dash_giant_001", "trials") == "test"
+    assert split_of("bandai:dataset-1_dash_normal_001", "trials") == "train"
+    test_fraction = sum(split_of(i, "trials") == "test" for i in ids) / len(ids)
     assert 0.15 < test_fraction < 0.25
+
+
+def test_subject_split_is_the_fixed_one() -> None:
+    expected = {"02": "test", "05": "test", "08": "test", "03": "val", "06": "val", "01": "train", "07": "train"}
+    for subject, split in {**expected, "09": "train"}.items():
+        assert {split_of(f"cmu:{subject}_{t:02d}") for t in range(1, 20)} == {split}, subject
+    d2 = {"normal": "test", "youthful": "val", "active": "train", "feminine": "train", "masculine": "train"}
+    for style, split in d2.items():
+        assert split_of(f"bandai:dataset-2_walk_{style}_001") == split_of(f"bandai:dataset-2_run_{style}_017") == split
+    d1 = {s: split_of(f"bandai:dataset-1_walk_{s}_001") for s in D1_STYLES}
+    assert {s for s, split in d1.items() if split == "test"} == {"active", "giant", "proud"}  # the trial split's
+    assert {s for s, split in d1.items() if split == "val"} == {"feminine", "sad"}
+    assert split_of("cmu:07_01") == split_of("cmu:07_01", "subjects") == split_of("cmu:07_01", "fold0")
+    with pytest.raises(UptorSimError, match="unknown name 'people'"):
+        split_of("cmu:07_01", "people")
+
+
+def test_folds_hold_out_each_group_once() -> None:
+    ids = [f"cmu:{s}_01" for s in ("01", "02", "03", "05", "06", "07", "08", "09", "12", "40")]
+    ids += [f"bandai:dataset-2_walk_{s}_001" for s in ("normal", "youthful", "active", "feminine", "masculine")]
+    ids += [f"bandai:dataset-1_walk_{s}_001" for s in D1_STYLES]
+    for clip_id in ids:
+        splits = [split_of(clip_id, f"fold{k}") for k in range(5)]
+        assert splits.count("test") == 1 and splits.count("val") == 1, (clip_id, splits)
+        assert splits.index("test") == fold_of(clip_id)
+    d2_styles = ("normal", "youthful", "active", "feminine", "masculine")
+    assert {fold_of(f"bandai:dataset-2_run_{s}_003") for s in d2_styles} == {0, 1, 2, 3, 4}
 
 
 def test_bandai_dataset1_holds_out_whole_styles() -> None:
     for style in ("active", "giant", "happy", "not-confident"):
-        splits = {split_of(f"bandai:dataset-1_{motion}_{style}_001") for motion in ("walk", "run", "dash")}
-        assert len(splits) == 1, style
+        for scheme in ("trials", "subjects", "fold2"):
+            splits = {split_of(f"bandai:dataset-1_{motion}_{style}_001", scheme) for motion in ("walk", "run", "dash")}
+            assert len(splits) == 1, (style, scheme)
 
 
 @pytest.mark.data
@@ -218,9 +254,9 @@ def test_shipped_bandai_catalog(data_root: Path) -> None:
 
 @pytest.mark.data
 def test_splits_are_disjoint_and_cover_every_activity(data_root: Path) -> None:
-    everything = catalog("all", root=data_root)
-    train = {e.clip_id for e in catalog("all", root=data_root, split="train")}
-    test = {e.clip_id for e in catalog("all", root=data_root, split="test")}
+    everything = catalog("all", root=data_root, scheme="trials")
+    train = {e.clip_id for e in catalog("all", root=data_root, split="train", scheme="trials")}
+    test = {e.clip_id for e in catalog("all", root=data_root, split="test", scheme="trials")}
     assert not train & test and train | test == {e.clip_id for e in everything}
     by_activity: dict[tuple[str, str], set[str]] = defaultdict(set)
     by_group: dict[str, set[str]] = defaultdict(set)
@@ -237,10 +273,47 @@ def test_splits_are_disjoint_and_cover_every_activity(data_root: Path) -> None:
 
 
 @pytest.mark.data
+def test_subject_split_separates_people(data_root: Path) -> None:
+    entries = catalog("all", root=data_root, locomotion_only=True)
+    people: dict[str, set[str]] = defaultdict(set)
+    for e in entries:
+        people[f"cmu {e.subject}" if e.source == "cmu" else f"{e.subject} {e.style}"].add(e.split)
+    assert all(len(splits) == 1 for splits in people.values()), people
+    for source in ("cmu", "bandai"):
+        assert {e.split for e in entries if e.source == source} == {"train", "val", "test"}, source
+    motions = {
+        split: {e.description for e in entries if e.source == "bandai" and e.split == split}
+        for split in ("val", "test")
+    }
+    assert motions["val"] == motions["test"] and len(motions["test"]) == 8
+
+
+def _docs_tables(text: str) -> dict[str, dict[tuple[str, str], list[int]]]:
+    """The per-activity count tables of docs/data.md, by scheme."""
+    tables = {}
+    for scheme, body in re.findall(r"^### Clips per activity, scheme (\w+)\n\n(.*?)\n\n", text, re.S | re.M):
+        rows = [line.strip("|").split("|") for line in body.splitlines()[2:]]
+        tables[scheme] = {(r[0].strip(), r[1].strip()): [int(c) for c in r[2:]] for r in rows}
+    return tables
+
+
+@pytest.mark.data
 def test_docs_list_the_splits_as_computed(data_root: Path) -> None:
     text = DOCS.read_text()
-    sections = re.findall(r"^#### (cmu|bandai) (train|test) \(\d+\)\n\n(.*?)\n\n", text, re.S | re.M)
-    listed = {(source, split): set(re.findall(rf"`({source}:[\w-]+)`", body)) for source, split, body in sections}
-    assert set(listed) == {(s, p) for s in ("cmu", "bandai") for p in ("train", "test")}
-    for (source, split), ids in listed.items():
-        assert ids == {e.clip_id for e in catalog(source, root=data_root, split=split)}, (source, split)
+    sections = re.findall(r"^#### (\w+): (cmu) (train|val|test) \(\d+\)\n\n(.*?)\n\n", text, re.S | re.M)
+    listed = {(scheme, split): set(re.findall(r"`(cmu:[\w-]+)`", body)) for scheme, _, split, body in sections}
+    assert set(listed) == {
+        ("trials", "train"),
+        ("trials", "test"),
+        *(("subjects", s) for s in ("train", "val", "test")),
+    }
+    for (scheme, split), ids in listed.items():
+        assert ids == {e.clip_id for e in catalog("cmu", root=data_root, split=split, scheme=scheme)}, (scheme, split)
+    tables = _docs_tables(text)
+    assert set(tables) == {"trials", "subjects"}
+    for scheme, table in tables.items():
+        counts: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0, 0])
+        for e in catalog("all", root=data_root, scheme=scheme):
+            activity = e.activity if e.locomotion else "other (not locomotion)"
+            counts[(e.source, activity)][("train", "val", "test").index(e.split)] += 1
+        assert table == dict(counts), scheme

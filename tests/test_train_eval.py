@@ -15,7 +15,7 @@ from uptor_sim.forecast.train import TrainSettings, train
 
 pytestmark = pytest.mark.data
 
-TRAIN_IDS = ("cmu:07_01", "bandai:dataset-2_walk_normal_024")
+TRAIN_IDS = ("cmu:07_01", "bandai:dataset-2_walk_active_001")
 VAL_IDS = ("bandai:dataset-1_walk_sad_002",)
 
 

@@ -38,6 +38,7 @@ _PUBLIC: dict[str, str] = {
     "catalog": "uptor_sim.motion.sources",
     "CatalogEntry": "uptor_sim.motion.sources",
     "split_of": "uptor_sim.motion.sources",
+    "fold_of": "uptor_sim.motion.sources",
     # forecasting
     "History": "uptor_sim.forecast.predictor",
     "Forecast": "uptor_sim.forecast.predictor",

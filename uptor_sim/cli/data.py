@@ -40,6 +40,7 @@ def register(commands: Any, bench: Any) -> None:
     listing.add_argument("--source", choices=("cmu", "bandai", "all"), default="all")
     listing.add_argument("--locomotion", action="store_true", help="only locomotion clips")
     listing.add_argument("--split", choices=sources.SPLITS, default=None)
+    listing.add_argument("--scheme", choices=sources.SCHEMES, default="subjects", help="split scheme")
     listing.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA)")
     listing.add_argument("--json", action="store_true", help="print JSON instead of a table")
     listing.set_defaults(func=_list)
@@ -48,7 +49,9 @@ def register(commands: Any, bench: Any) -> None:
     export.add_argument("file", type=Path)
     export.add_argument("out", type=Path)
     export.add_argument("--trial", default=None, help="trial name (default: the file name without suffix)")
-    export.add_argument("--split", choices=sources.SPLITS, default=None, help="default: the clip's split")
+    export.add_argument(
+        "--split", choices=("train", "test"), default=None, help="default: the clip's split by trial (DARKO has no val)"
+    )
     export.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
     export.set_defaults(func=_export_darko)
 
@@ -167,7 +170,9 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _list(args: argparse.Namespace) -> int:
-    entries = sources.catalog(args.source, locomotion_only=args.locomotion, split=args.split, root=args.root)
+    entries = sources.catalog(
+        args.source, locomotion_only=args.locomotion, split=args.split, scheme=args.scheme, root=args.root
+    )
     if args.json:
         print(json.dumps([e.as_dict() for e in entries], indent=1))
         return 0
@@ -176,8 +181,8 @@ def _list(args: argparse.Namespace) -> int:
         for e in entries
     ]
     print(_table(("clip", "activity", "locomotion", "split", "style", "description"), rows))
-    tests = sum(e.split == "test" for e in entries)
-    print(f"{len(entries)} clips: {len(entries) - tests} train, {tests} test")
+    counts = {split: sum(e.split == split for e in entries) for split in sources.SPLITS}
+    print(f"{len(entries)} clips ({args.scheme} split): " + ", ".join(f"{n} {s}" for s, n in counts.items()))
     return 0
 
 
@@ -188,7 +193,7 @@ def _export_darko(args: argparse.Namespace) -> int:
     from uptor_sim.motion.darko import save_darko
 
     clip = _load(args.file, args.units_m)
-    split = args.split or sources.split_of(clip.meta.clip_id)
+    split = args.split or sources.split_of(clip.meta.clip_id, "trials")
     written = save_darko(clip, args.out, trial=args.trial or args.file.stem, split=split.capitalize())
     print(f"wrote {written} ({clip.num_frames} frames, skeleton {clip.skeleton.name}, split {split})")
     return 0

@@ -165,9 +165,11 @@ def protocol_clips(
     split: str,
     *,
     sources: Sequence[str] | None = None,
+    scheme: str = "subjects",
     progress: bool = False,
 ) -> list[PhasedClip]:
-    """The catalog's locomotion clips of ``split`` for the protocol's (or the given) sources."""
+    """The catalog's locomotion clips of ``split`` under the split ``scheme`` for the protocol's (or the given)
+    sources; each clip's ``split`` is its split under that scheme."""
     from uptor_sim.motion.sources import catalog
 
     protocol = get_protocol(protocol)
@@ -175,19 +177,26 @@ def protocol_clips(
     unknown = sorted(set(wanted) - {"cmu", "bandai"})
     if unknown:
         raise UptorSimError(f"protocol {protocol.name!r}: no catalog for data source(s) {unknown}; pass files")
-    entries = [e for s in wanted for e in catalog(s, locomotion_only=protocol.locomotion_only, split=split)]
+    entries = [
+        e for s in wanted for e in catalog(s, locomotion_only=protocol.locomotion_only, split=split, scheme=scheme)
+    ]
     return load_phased(entries, protocol, progress=progress)
 
 
-def check_train_clips(clips: Iterable[PhasedClip]) -> None:
-    """Raise unless every clip belongs to the training split (by its catalog split and by the split rule)."""
+TRAIN_SCHEMES = ("subjects", "trials")
+"""Training clips are ``train`` under both: new people (subjects) and new trials (trials) stay testable."""
+
+
+def check_train_clips(clips: Iterable[PhasedClip], schemes: Sequence[str] = TRAIN_SCHEMES) -> None:
+    """Raise unless every clip is labelled ``train`` and the split rule puts it in ``train`` under every scheme."""
     from uptor_sim.motion.sources import split_of
 
     for clip in clips:
-        rule = split_of(clip.clip_id) if clip.source in ("cmu", "bandai") else clip.split
-        if clip.split != "train" or rule != "train":
+        known = clip.source in ("cmu", "bandai")
+        rules = {scheme: split_of(clip.clip_id, scheme) if known else clip.split for scheme in schemes}
+        if clip.split != "train" or set(rules.values()) != {"train"}:
             raise UptorSimError(
-                f"clip {clip.clip_id!r} (split {clip.split!r}, split rule {rule!r}) may not reach training"
+                f"clip {clip.clip_id!r} (split {clip.split!r}, split rule {rules}) may not reach training"
             )
 
 

@@ -37,6 +37,7 @@ from uptor_sim.forecast.dataset import (
 from uptor_sim.forecast.predictor import load_checkpoint, save_checkpoint
 from uptor_sim.forecast.protocols import get_protocol
 from uptor_sim.forecast.uptor import UPTor, UPTorConfig, l2_loss
+from uptor_sim.motion.sources import split_of
 
 __all__ = ["TrainResult", "TrainSettings", "git_commit", "train"]
 
@@ -62,7 +63,8 @@ class TrainSettings:
     motion_transform: bool = True
     use_graph: bool = True
     stride: int = 1
-    val_fraction: float = 0.1
+    val_fraction: float = 0.1  # share of the given training clips held out when no validation clips are given
+    scheme: str = "subjects"  # split scheme: train on its train part (minus the trial split's test), select on val
     max_steps_per_epoch: int | None = None
     threads: int = 1
     device: str | None = None
@@ -153,12 +155,15 @@ def _datasets(
     settings: TrainSettings, train_clips: Sequence[PhasedClip] | None, val_clips: Sequence[PhasedClip] | None
 ) -> tuple[ForecastDataset, ForecastDataset]:
     protocol = get_protocol(settings.protocol)
+    schemes = (settings.scheme, "trials")
     if train_clips is None:
-        clips = protocol_clips(protocol, "train", sources=settings.sources, progress=True)
-        train_clips, val_clips = split_validation(clips, settings.val_fraction, seed=settings.seed)
+        clips = protocol_clips(protocol, "train", sources=settings.sources, scheme=settings.scheme, progress=True)
+        train_clips = [c for c in clips if split_of(c.clip_id, "trials") == "train"]
+        val_clips = protocol_clips(protocol, "val", sources=settings.sources, scheme=settings.scheme, progress=True)
     elif val_clips is None:
         train_clips, val_clips = split_validation(train_clips, settings.val_fraction, seed=settings.seed)
-    check_train_clips([*train_clips, *val_clips])
+        check_train_clips(val_clips, schemes)
+    check_train_clips(train_clips, schemes)
     train_set = ForecastDataset(
         train_clips,
         protocol,

@@ -1,12 +1,13 @@
-"""Where the motion data lives and what is in it: the data root, catalogs, fixed train/test splits, a downloader.
+"""Where the motion data lives and what is in it: the data root, catalogs, fixed splits, a downloader.
 
 The data root is ``$UPTOR_SIM_DATA`` or, when that is unset, the user cache folder
 (``$XDG_CACHE_HOME/uptor_sim/data``, default ``~/.cache/uptor_sim/data``). Inside it
 ``cmu/index.csv`` and ``cmu/bvh/<subject>/<subject>_<trial>.bvh`` hold the CMU database
 and ``bandai/dataset-<n>_<motion>_<style>_<take>.bvh`` the Bandai Namco datasets.
 
-Every clip has one split, decided from its clip id alone (:func:`split_of`), so adding
-files never moves an existing clip and no window of a test clip can reach training.
+Every clip has one split per scheme, decided from its clip id alone (:func:`split_of`): by
+subject and style (default), by trial, or by cross-validation fold; adding files never moves an
+existing clip and no window of a test clip can reach training.
 ``docs/data.md`` documents the tagger, the split rule and the resulting lists.
 """
 
@@ -33,11 +34,13 @@ __all__ = [
     "DEFAULT_CMU_INDEX_URL",
     "DEFAULT_CMU_URL",
     "FETCH_HINT",
+    "SCHEMES",
     "CatalogEntry",
     "catalog",
     "configured_data_root",
     "data_root",
     "fetch",
+    "fold_of",
     "split_of",
     "tag_bandai",
     "tag_cmu",
@@ -46,7 +49,7 @@ __all__ = [
 DATA_ENV = "UPTOR_SIM_DATA"
 FETCH_HINT = "uptor-sim data fetch cmu --subjects 7,9"
 SOURCES = ("cmu", "bandai")
-SPLITS = ("train", "test")
+SPLITS = ("train", "val", "test")
 
 # --- data root ------------------------------------------------------------------------------------
 
@@ -205,12 +208,20 @@ def tag_bandai(motion: str) -> tuple[str, bool]:
 
 SPLIT_SALT = "uptor-sim-split-v1"
 TEST_FRACTION = 0.2
+SCHEMES = ("subjects", "trials", "fold0", "fold1", "fold2", "fold3", "fold4")
+NUM_FOLDS = 5
 # Bandai datasets that record each motion once per style: whole styles are held out, so every motion is tested.
 _STYLE_HELD_OUT = frozenset({"dataset-1"})
-# Fixed assignments that the hash rule alone would not give; never edited once published.
+# Fixed assignments of the trial split that the hash rule alone would not give; never edited once published.
 _SPLIT_OVERRIDES = {
     "cmu:09_12": "test",  # the only shipped navigate trial (forward, backward, sideways): a test of its own
 }
+# Cross-validation folds of the people (CMU subjects) and styles (Bandai Dataset 2) the shipped data holds.
+# Fold 0 is the subject split's test part and fold 1 its validation part; anything not listed here (other
+# CMU subjects, other styles, Dataset 1's styles) takes fold floor(5 u) of its salted hash, which puts
+# Dataset 1's trial-split test styles (u < 0.2) into fold 0 as well.
+_CMU_SUBJECT_FOLDS = {"02": 0, "05": 0, "08": 0, "03": 1, "06": 1, "07": 2, "09": 3, "01": 4}
+_BANDAI_STYLE_FOLDS = {"normal": 0, "youthful": 1, "active": 2, "feminine": 3, "masculine": 4}
 
 
 def _unit_hash(key: str) -> float:
@@ -219,8 +230,8 @@ def _unit_hash(key: str) -> float:
     return int.from_bytes(digest[:8], "big") / 2.0**64
 
 
-def split_of(clip_id: str) -> str:
-    """``"train"`` or ``"test"`` for a clip id such as ``cmu:07_01`` (docs/data.md gives the rule and lists)."""
+def _trial_split(clip_id: str) -> str:
+    """The split by trial: 20 % of clips (of Bandai Dataset 1: of styles) by salted hash, ``train`` or ``test``."""
     if clip_id in _SPLIT_OVERRIDES:
         return _SPLIT_OVERRIDES[clip_id]
     source, _, name = clip_id.partition(":")
@@ -230,6 +241,38 @@ def split_of(clip_id: str) -> str:
         if dataset in _STYLE_HELD_OUT:
             key = f"bandai:{dataset}:{style}"
     return "test" if _unit_hash(key) < TEST_FRACTION else "train"
+
+
+def fold_of(clip_id: str) -> int:
+    """The cross-validation fold (0 .. 4) of a clip: of its CMU subject, or of its Bandai dataset and style."""
+    source, _, name = clip_id.partition(":")
+    if source == "bandai":
+        dataset, _, style, _ = _parse_bandai(name, f"clip id {clip_id!r}")
+        if dataset == "dataset-2" and style in _BANDAI_STYLE_FOLDS:
+            return _BANDAI_STYLE_FOLDS[style]
+        return int(NUM_FOLDS * _unit_hash(f"bandai:{dataset}:{style}"))
+    subject = name.partition("_")[0]
+    if source == "cmu" and subject in _CMU_SUBJECT_FOLDS:
+        return _CMU_SUBJECT_FOLDS[subject]
+    return int(NUM_FOLDS * _unit_hash(f"{source}-subject:{subject}"))
+
+
+def split_of(clip_id: str, scheme: str = "subjects") -> str:
+    """``"train"``, ``"val"`` or ``"test"`` for a clip id such as ``cmu:07_01`` under a split scheme.
+
+    ``subjects`` (the default, equal to ``fold0``): people and styles never seen in training are tested;
+    ``fold<k>``: fold k is test, fold k + 1 (mod 5) validation, the rest train; ``trials``: the split by
+    trial (``train`` or ``test`` only), where the same people appear on both sides. docs/data.md lists them.
+    """
+    if scheme == "trials":
+        return _trial_split(clip_id)
+    if scheme not in SCHEMES:
+        raise UptorSimError(f"split scheme: unknown name {scheme!r}; expected one of {', '.join(SCHEMES)}")
+    held_out = 0 if scheme == "subjects" else int(scheme[len("fold") :])
+    fold = fold_of(clip_id)
+    if fold == held_out:
+        return "test"
+    return "val" if fold == (held_out + 1) % NUM_FOLDS else "train"
 
 
 # --- catalogs ----------------------------------------------------------------------------------------
@@ -263,7 +306,7 @@ def _cmu_name(subject: int, trial: int) -> str:
     return f"{subject:02d}_{trial:02d}"
 
 
-def _cmu_catalog(root: Path, include_missing: bool) -> list[CatalogEntry]:
+def _cmu_catalog(root: Path, include_missing: bool, scheme: str) -> list[CatalogEntry]:
     entries = []
     for subject, trial, description, fps in _cmu_index(root / "cmu" / "index.csv"):
         name = _cmu_name(subject, trial)
@@ -275,13 +318,13 @@ def _cmu_catalog(root: Path, include_missing: bool) -> list[CatalogEntry]:
         entries.append(
             CatalogEntry(
                 clip_id, "cmu", f"{subject:02d}", name, description, path, fps, activity, locomotion, "",
-                split_of(clip_id),
+                split_of(clip_id, scheme),
             )
         )  # fmt: skip
     return entries
 
 
-def _bandai_catalog(root: Path) -> list[CatalogEntry]:
+def _bandai_catalog(root: Path, scheme: str) -> list[CatalogEntry]:
     folder = root / "bandai"
     if not folder.is_dir():
         raise DataNotFoundError(
@@ -296,7 +339,7 @@ def _bandai_catalog(root: Path) -> list[CatalogEntry]:
         entries.append(
             CatalogEntry(
                 clip_id, "bandai", dataset, path.stem, motion, path, _BANDAI_FPS, activity, locomotion, style,
-                split_of(clip_id),
+                split_of(clip_id, scheme),
             )
         )  # fmt: skip
     return entries
@@ -307,27 +350,32 @@ def catalog(
     *,
     locomotion_only: bool = False,
     split: str | None = None,
+    scheme: str = "subjects",
     include_missing: bool = False,
     root: str | Path | None = None,
 ) -> list[CatalogEntry]:
     """The clips of ``source`` (``cmu``, ``bandai`` or ``all``) under the data root, sorted by clip id.
 
     CMU rows come from ``cmu/index.csv``; only trials whose BVH file exists are listed unless
-    ``include_missing``. ``all`` covers the sources whose folder exists under the root;
-    ``locomotion_only`` and ``split`` (``train`` or ``test``) filter the list.
+    ``include_missing``. ``all`` covers the sources whose folder exists under the root; every entry's
+    ``split`` is its split under ``scheme`` (:func:`split_of`); ``locomotion_only`` and ``split``
+    (``train``, ``val`` or ``test``) filter the list.
     """
     if source not in (*SOURCES, "all"):
         raise UptorSimError(f"catalog: unknown source {source!r}; expected one of cmu, bandai, all")
-    if split is not None and split not in SPLITS:
-        raise UptorSimError(f"catalog: unknown split {split!r}; expected train or test")
+    if scheme not in SCHEMES:
+        raise UptorSimError(f"catalog: unknown split scheme {scheme!r}; expected one of {', '.join(SCHEMES)}")
+    if (split is not None and split not in SPLITS) or (scheme == "trials" and split == "val"):
+        expected = "train or test (scheme trials)" if scheme == "trials" else "train, val or test"
+        raise UptorSimError(f"catalog: unknown split {split!r}; expected {expected}")
     base = _root(root)
     wanted = SOURCES if source == "all" else (source,)
     present = [s for s in wanted if source != "all" or (base / s).is_dir()]
     if not present:
         raise DataNotFoundError(f"data root {base} holds neither cmu/ nor bandai/; run `{FETCH_HINT}`")
     entries = [
-        *(_cmu_catalog(base, include_missing) if "cmu" in present else ()),
-        *(_bandai_catalog(base) if "bandai" in present else ()),
+        *(_cmu_catalog(base, include_missing, scheme) if "cmu" in present else ()),
+        *(_bandai_catalog(base, scheme) if "bandai" in present else ()),
     ]
     return sorted(
         (e for e in entries if (e.locomotion or not locomotion_only) and split in (None, e.split)),
