@@ -19,14 +19,21 @@ import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from uptor_sim.control.geometry import body_capsules, clearance
-from uptor_sim.control.planner import NAV17_RADII_M, Forecaster, HumanAwareController, PlannerConfig, make_forecaster
+from uptor_sim.control.planner import (
+    NAV17_RADII_M,
+    Forecaster,
+    HumanAwareController,
+    PlannerConfig,
+    PlanStep,
+    make_forecaster,
+)
 from uptor_sim.errors import ScenarioError
 from uptor_sim.forecast.metrics import step_errors
 from uptor_sim.forecast.predictor import Predictor
@@ -34,17 +41,22 @@ from uptor_sim.sim.scenario import Scenario, load_scenario
 from uptor_sim.sim.sensor import SensorConfig
 
 __all__ = [
+    "DEFAULT_PLANNER",
     "INTRUSION_DISTANCE_M",
     "SCENARIOS_DIR",
     "SUITES_FILE",
     "TIMING_FIELDS",
     "EpisodeResult",
     "Jitter",
+    "NullRecorder",
+    "Recorder",
+    "Recorders",
     "Suite",
     "SuiteEntry",
     "episode_scenario",
     "load_suite",
     "make_env",
+    "prepare_episode",
     "run_episode",
     "scenario_file",
 ]
@@ -54,6 +66,7 @@ SUITES_FILE = SCENARIOS_DIR / "suites.yaml"
 INTRUSION_DISTANCE_M = 0.5
 ROBOT_HEIGHT_RANGE_M = (0.0, 0.35)  # the chassis of assets/robots/diffdrive.xml, from the floor to its top
 HISTORY_S = 1.0  # how much sensor history the observation keeps (what nav-2s observes)
+DEFAULT_PLANNER = "sampling"
 TIMING_FIELDS = ("controller_ms_mean", "controller_ms_p95", "predict_ms_mean", "wall_s")
 
 
@@ -154,6 +167,8 @@ class EpisodeResult:
 
     scenario: str
     predictor: str
+    planner: str  # the controller variant (control.planner.PLANNER_VARIANTS)
+    sensor: str  # the sensor preset that replaced the scenario's, or "scenario" for its own
     seed: int
     drop_rate: float
     success: bool
@@ -183,6 +198,59 @@ class EpisodeResult:
     @classmethod
     def from_dict(cls, record: Mapping[str, Any]) -> EpisodeResult:
         return cls(**{k: (math.nan if v is None else v) for k, v in record.items() if k in cls.__dataclass_fields__})
+
+
+class Recorder(Protocol):
+    """What :func:`run_episode` tells an observer of the episode: the scenario, each control step, the result.
+
+    ``record`` is called before each action with the controller's decision (``plan``) and once more for
+    the state after the last step with ``plan=None``; ``end`` gets the result, or None if the episode
+    raised. A recorder only reads: nothing it does feeds back into the episode.
+    """
+
+    def begin(self, scenario: Scenario) -> None: ...
+
+    def record(
+        self, step: int, observation: Mapping[str, np.ndarray], info: Mapping[str, Any], plan: PlanStep | None
+    ) -> None: ...
+
+    def end(self, result: EpisodeResult | None) -> None: ...
+
+
+class NullRecorder:
+    """The default :class:`Recorder`: records nothing."""
+
+    def begin(self, scenario: Scenario) -> None:
+        """Nothing to set up."""
+
+    def record(
+        self, step: int, observation: Mapping[str, np.ndarray], info: Mapping[str, Any], plan: PlanStep | None
+    ) -> None:
+        """Discard the step."""
+
+    def end(self, result: EpisodeResult | None) -> None:
+        """Nothing to finish."""
+
+
+class Recorders:
+    """Several recorders fed by one episode, in the order given (e.g. a rerun recording and a plot trace)."""
+
+    def __init__(self, *recorders: Recorder) -> None:
+        self.recorders = recorders
+
+    def begin(self, scenario: Scenario) -> None:
+        for recorder in self.recorders:
+            recorder.begin(scenario)
+
+    def record(
+        self, step: int, observation: Mapping[str, np.ndarray], info: Mapping[str, Any], plan: PlanStep | None
+    ) -> None:
+        for recorder in self.recorders:
+            recorder.record(step, observation, info, plan)
+
+    def end(self, result: EpisodeResult | None) -> None:
+        for recorder in self.recorders:
+            recorder.end(result)
 
 
 def make_env(scenario: Scenario, horizon_s: float) -> Any:
@@ -237,6 +305,11 @@ class _Scores:
         self.ade.append(errors["tr"].mean(axis=1))
         self.mpjpe.append(errors["global"].mean(axis=1))
 
+    @property
+    def steps(self) -> int:
+        """Control steps taken so far."""
+        return len(self.positions) - 1
+
     def step(self, info: Mapping[str, Any]) -> None:
         self.positions.append(np.asarray(info["robot_pose"][:2], dtype=np.float64))
         self.clearances.append(_true_clearance(info, self.robot_radius_m))
@@ -256,13 +329,21 @@ def prepare_episode(
     seed: int,
     drop_rate: float | None = None,
     *,
+    sensor: str | None = None,
     jitter: Jitter | None = None,
     time_limit_s: float | None = None,
 ) -> Scenario:
-    """The scenario one episode runs: loaded if named, its time limit replaced, then jittered for the seed."""
+    """The scenario one episode runs: loaded if named, its sensor and time limit replaced, jittered for the seed.
+
+    ``sensor`` is a preset name of :meth:`SensorConfig.preset` that replaces the scenario's sensor;
+    ``drop_rate`` then replaces that sensor's whole-frame drop rate. Given a suite's ``jitter`` and its
+    entry's ``time_limit_s``, this is exactly the scenario of that suite's episode ``seed``.
+    """
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario_file(str(scenario)))
     if time_limit_s is not None:
         base = base.model_copy(update={"time_limit_s": float(time_limit_s)})
+    if sensor is not None:
+        base = base.model_copy(update={"sensor": SensorConfig.preset(sensor)})
     return episode_scenario(base, seed, drop_rate, jitter)
 
 
@@ -272,42 +353,63 @@ def run_episode(
     seed: int = 0,
     drop_rate: float | None = None,
     *,
+    sensor: str | None = None,
     jitter: Jitter | None = None,
     time_limit_s: float | None = None,
     config: PlannerConfig | None = None,
     predictor_name: str | None = None,
+    recorder: Recorder | None = None,
+    planner: str = DEFAULT_PLANNER,
 ) -> EpisodeResult:
     """One episode of ``scenario`` (a name in ``scenarios/``, a file or a :class:`Scenario`) and its metrics.
 
-    ``drop_rate`` replaces the sensor's whole-frame drop rate; ``jitter`` perturbs the people per seed;
-    ``time_limit_s`` replaces the scenario's time limit. The env is reset with ``seed``.
+    ``sensor``, ``drop_rate``, ``jitter`` and ``time_limit_s`` prepare the scenario as
+    :func:`prepare_episode` does; the env is reset with ``seed``. ``planner`` names the controller variant
+    (``config`` replaces its settings). ``recorder`` receives the episode's scenario, every control step
+    (observation, info and the controller's decision) and the result; the default records nothing.
     """
     import time
 
     start = time.perf_counter()
-    episode = prepare_episode(scenario, seed, drop_rate, jitter=jitter, time_limit_s=time_limit_s)
+    recorder = recorder or NullRecorder()
+    episode = prepare_episode(scenario, seed, drop_rate, sensor=sensor, jitter=jitter, time_limit_s=time_limit_s)
     config = config or PlannerConfig()
     forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
     controller = HumanAwareController.from_scenario(episode, forecaster, config)
     env = make_env(episode, config.horizon_s)
+    result = None
     try:
         observation, info = env.reset(seed=seed)
+        recorder.begin(episode)
         scores = _Scores(info, config.robot_radius_m)
         terminated = truncated = False
         while not (terminated or truncated):
             action = controller.act(observation, info)
+            recorder.record(scores.steps, observation, info, controller.last)
             scores.plan(controller)
             scores.forecast_errors(controller, info)
             observation, _, terminated, truncated, info = env.step(action)
             scores.step(info)
+        recorder.record(scores.steps, observation, info, None)
+        labels = _Labels(predictor_name or forecaster.name, planner, "scenario" if sensor is None else sensor)
+        result = _result(episode, labels, seed, info, scores, controller.dt_s, start)
     finally:
         env.close()
-    return _result(episode, predictor_name or forecaster.name, seed, info, scores, controller.dt_s, start)
+        recorder.end(result)
+    return result
+
+
+class _Labels(NamedTuple):
+    """What names an episode's predictor, planner and sensor in its record."""
+
+    predictor: str
+    planner: str
+    sensor: str
 
 
 def _result(
     scenario: Scenario,
-    predictor: str,
+    labels: _Labels,
     seed: int,
     info: Mapping[str, Any],
     scores: _Scores,
@@ -327,7 +429,9 @@ def _result(
     compute_ms = np.asarray(scores.compute_s) * 1e3
     return EpisodeResult(
         scenario=scenario.name,
-        predictor=predictor,
+        predictor=labels.predictor,
+        planner=labels.planner,
+        sensor=labels.sensor,
         seed=int(seed),
         drop_rate=float(scenario.sensor.drop_rate),
         success=reached,

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from uptor_sim.errors import ScenarioError
 
 __all__ = [
+    "SENSOR_PRESETS",
     "KeypointSensor",
     "RayOccluder",
     "SensorConfig",
@@ -95,7 +96,7 @@ class SensorConfig(BaseModel):
 
     @classmethod
     def preset(cls, name: str) -> SensorConfig:
-        """The named preset: ``perfect``, ``kinect-metrabs`` or ``degraded``."""
+        """The named preset: ``perfect``, ``full-view``, ``kinect-metrabs``, ``ring-360`` or ``degraded``."""
         try:
             return cls(**_PRESETS[name])
         except KeyError:
@@ -124,27 +125,57 @@ class SensorConfig(BaseModel):
             raise ScenarioError(problems) from None
 
 
+# A monocular RGB camera with a MeTRAbs-style 3D pose estimator on a mobile base: ~15 Hz inference with
+# scheduling jitter, ~120 ms pipeline latency, a 100 x 65 deg lens, depth error that grows with range,
+# occasional missed detections that cluster in short bursts (motion blur, tracker loss) and missing joints.
+_KINECT_METRABS: dict[str, Any] = {
+    "rate_hz": 15.0,
+    "timestamp_jitter_s": 0.004,
+    "latency_s": 0.12,
+    "fov_deg": 100.0,
+    "vertical_fov_deg": 65.0,
+    "range_m": 8.0,
+    "mount": {"height_m": 1.0, "forward_m": 0.1},
+    "occlusion": True,
+    "noise_sigma_m": 0.03,
+    "noise_sigma_per_m": 0.01,
+    "drop_rate": 0.05,
+    "mean_burst_frames": 3.0,
+    "joint_dropout": 0.05,
+    "min_visible_joints": 4,
+}
+
 _PRESETS: dict[str, dict[str, Any]] = {
     # Ground truth at the control protocol's 10 Hz: every joint of every person, no delay, no loss.
     "perfect": {"rate_hz": 10.0},
-    # A monocular RGB camera with a MeTRAbs-style 3D pose estimator on a mobile base: ~15 Hz inference with
-    # scheduling jitter, ~120 ms pipeline latency, a 100 x 65 deg lens, depth error that grows with range,
-    # occasional missed detections that cluster in short bursts (motion blur, tracker loss) and missing joints.
-    "kinect-metrabs": {
-        "rate_hz": 15.0,
-        "timestamp_jitter_s": 0.004,
-        "latency_s": 0.12,
-        "fov_deg": 100.0,
-        "vertical_fov_deg": 65.0,
-        "range_m": 8.0,
-        "mount": {"height_m": 1.0, "forward_m": 0.1},
-        "occlusion": True,
-        "noise_sigma_m": 0.03,
-        "noise_sigma_per_m": 0.01,
-        "drop_rate": 0.05,
-        "mean_burst_frames": 3.0,
-        "joint_dropout": 0.05,
-        "min_visible_joints": 4,
+    "kinect-metrabs": _KINECT_METRABS,
+    # kinect-metrabs with perception's reach removed: everyone is in view all around, at any distance and
+    # through anything, while the pipeline's noise, latency, timestamp jitter, frame drops and missing joints
+    # stay. It isolates prediction from what a forward-facing, occluded sensor cannot see.
+    "full-view": {
+        **_KINECT_METRABS,
+        "fov_deg": 360.0,
+        "vertical_fov_deg": 180.0,
+        "range_m": 1000.0,
+        "occlusion": False,
+    },
+    # A ring of four wide-angle RGB cameras (about 100 x 65 deg each, overlapping) around a mast above the
+    # robot's centre, with one MeTRAbs-style pose estimator over all four images and the detections fused
+    # into one frame: 360 deg around, still occluded by walls, obstacles and people (the cameras are a
+    # few centimetres from the mast, so one viewpoint stands for them), 6 m of useful range with smaller
+    # pixels per person than one camera, 10 Hz and ~180 ms for four images and the fusion, a little more
+    # depth noise, the same bursty missed detections and slightly more missing joints at the seams.
+    "ring-360": {
+        **_KINECT_METRABS,
+        "rate_hz": 10.0,
+        "timestamp_jitter_s": 0.006,
+        "latency_s": 0.18,
+        "fov_deg": 360.0,
+        "range_m": 6.0,
+        "mount": {"height_m": 1.1, "forward_m": 0.0},
+        "noise_sigma_m": 0.035,
+        "noise_sigma_per_m": 0.015,
+        "joint_dropout": 0.08,
     },
     # A struggling pipeline: slow, late, narrow, noisy, and losing a quarter of its frames in long bursts.
     "degraded": {
@@ -164,6 +195,9 @@ _PRESETS: dict[str, dict[str, Any]] = {
         "min_visible_joints": 6,
     },
 }
+
+
+SENSOR_PRESETS = tuple(_PRESETS)  # every preset name, for ``SensorConfig.preset`` and the benchmark's --sensors
 
 
 @dataclass(frozen=True)
