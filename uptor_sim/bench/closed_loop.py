@@ -37,6 +37,8 @@ from uptor_sim.control.planner import (
 from uptor_sim.errors import ScenarioError
 from uptor_sim.forecast.metrics import step_errors
 from uptor_sim.forecast.predictor import Predictor
+from uptor_sim.resources import scenarios_dir, suites_file
+from uptor_sim.sim.robot import ROBOT_HEIGHT_M
 from uptor_sim.sim.scenario import Scenario, load_scenario
 from uptor_sim.sim.sensor import SensorConfig
 
@@ -61,10 +63,10 @@ __all__ = [
     "scenario_file",
 ]
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
-SUITES_FILE = SCENARIOS_DIR / "suites.yaml"
+SCENARIOS_DIR = scenarios_dir()
+SUITES_FILE = suites_file()
 INTRUSION_DISTANCE_M = 0.5
-ROBOT_HEIGHT_RANGE_M = (0.0, 0.35)  # the chassis of assets/robots/diffdrive.xml, from the floor to its top
+ROBOT_HEIGHT_RANGE_M = (0.0, ROBOT_HEIGHT_M)  # the robot chassis, from the floor to its top
 HISTORY_S = 1.0  # how much sensor history the observation keeps (what nav-2s observes)
 DEFAULT_PLANNER = "sampling"
 TIMING_FIELDS = ("controller_ms_mean", "controller_ms_p95", "predict_ms_mean", "wall_s")

@@ -26,6 +26,7 @@ from uptor_sim.errors import CheckpointError, DataFormatError, UptorSimError
 from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
 from uptor_sim.forecast.protocols import Protocol as ForecastProtocol
 from uptor_sim.forecast.protocols import get_protocol
+from uptor_sim.resources import checkpoint_path
 from uptor_sim.skeletons import Skeleton, get_skeleton, joint_map
 
 if TYPE_CHECKING:
@@ -55,7 +56,7 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "uptor_sim.forecast.checkpoint"
 CHECKPOINT_VERSION = 1
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "uptor_nav2s_compact.pt"
+DEFAULT_CHECKPOINT = checkpoint_path("uptor_nav2s_compact.pt")
 
 
 # --- history and forecast --------------------------------------------------------------------------

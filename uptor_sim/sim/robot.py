@@ -11,6 +11,7 @@ robot stops against walls and people instead of passing through them.
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,15 +19,27 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from uptor_sim.errors import UptorSimError
+from uptor_sim.resources import asset_path
 
 if TYPE_CHECKING:
     from uptor_sim.sim.scenario import Pose2D, RobotConfig
     from uptor_sim.sim.scene import Scene
 
-__all__ = ["FOOTPRINT_RADIUS_M", "ROBOT_MJCF", "DiffDriveController", "Robot"]
+__all__ = ["FOOTPRINT_RADIUS_M", "ROBOT_HEIGHT_M", "ROBOT_MJCF", "DiffDriveController", "Robot"]
 
-ROBOT_MJCF = Path(__file__).resolve().parents[2] / "assets" / "robots" / "diffdrive.xml"
-FOOTPRINT_RADIUS_M = 0.35  # the chassis cylinder's radius in ROBOT_MJCF
+ROBOT_MJCF = asset_path("robots/diffdrive.xml")
+
+
+def _chassis_size_m(mjcf: Path) -> tuple[float, float]:
+    """Radius and top height of the robot MJCF's ``chassis`` cylinder: the body clearances are measured to."""
+    chassis = ET.parse(mjcf).getroot().find(".//geom[@name='chassis']")
+    if chassis is None or chassis.get("type") != "cylinder":
+        raise UptorSimError(f"{mjcf}: expected a cylinder geom named 'chassis'")
+    radius_m, half_height_m = (float(v) for v in chassis.get("size", "").split())
+    return radius_m, float(chassis.get("pos", "0 0 0").split()[2]) + half_height_m
+
+
+FOOTPRINT_RADIUS_M, ROBOT_HEIGHT_M = _chassis_size_m(ROBOT_MJCF)  # 0.35 m radius, 0.35 m top for diffdrive.xml
 JOINTS = ("x", "y", "yaw")
 ACTUATORS = ("forward", "lateral", "turn")
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from uptor_sim.errors import DataFormatError, UptorSimError
 from uptor_sim.forecast.predictor import Forecast
-from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M
+from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, ROBOT_HEIGHT_M
 from uptor_sim.skeletons import Skeleton, get_skeleton, registered_skeletons
 from uptor_sim.viz.plots import ClosestApproach, arena_boxes, closest_approach
 
@@ -55,7 +55,6 @@ __all__ = [
 ]
 
 APPLICATION_ID = "uptor_sim"
-ROBOT_HEIGHT_M = 0.35  # top of the chassis of assets/robots/diffdrive.xml; used only to draw the robot
 TRUE_CLASS, OBSERVED_CLASS = 0, 1  # annotation classes of skeleton points
 TRUE_RGB = (40, 110, 220)
 OBSERVED_RGB = (245, 130, 20)
