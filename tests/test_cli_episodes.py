@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from uptor_sim.cli import main
@@ -31,18 +30,3 @@ def test_run_writes_recording_and_plot(data_root: Path, tmp_path: Path, capsys: 
     assert rrd.stat().st_size > 10_000
     image = matplotlib.image.imread(png)
     assert image.shape[:2] == (800, 800) and image[..., :3].std() > 0.01
-
-
-@pytest.mark.data
-def test_recorded_replay_is_the_benchmark_episode(data_root: Path) -> None:
-    from uptor_sim.bench.closed_loop import Jitter, run_episode
-    from uptor_sim.cli.closed_loop import replay_episode
-
-    jitter = Jitter(time_offset_s=0.5, position_m=0.2, heading_rad=0.1)
-    result = run_episode("standing_person", "constant_velocity", 3, 0.2, jitter=jitter, time_limit_s=6.0)
-    trace, scenario = replay_episode("standing_person", "constant_velocity", 3, 0.2, None,
-                                     jitter=jitter, time_limit_s=6.0)  # fmt: skip
-    assert scenario.time_limit_s == 6.0
-    assert len(trace.times_s) == result.steps + 1  # the replay also logs the state after the last step
-    path_m = np.linalg.norm(np.diff(trace.robot_pose[:, :2], axis=0), axis=1).sum()
-    assert path_m == pytest.approx(result.path_length_m, abs=1e-6)

@@ -29,8 +29,7 @@ from uptor_sim.viz.plots import (
 )
 from uptor_sim.viz.rerun import (
     EpisodeRecorder,
-    NullRecorder,
-    PolicyStep,
+    RerunRecorder,
     SensorView,
     open_recording,
     people_from_slots,
@@ -237,14 +236,15 @@ def test_sensor_view_takes_the_newest_frame_per_person() -> None:
     assert not view.joint_valid[2:].any()
 
 
-def test_null_recorder_does_not_import_rerun() -> None:
+def test_episodes_without_recording_do_not_import_rerun() -> None:
     code = (
-        "import sys; from uptor_sim.viz.rerun import NullRecorder; r = NullRecorder(); r.log_step(0, 0.0); "
-        "r.close(); assert 'rerun' not in sys.modules, 'rerun imported'"
+        "import sys; from uptor_sim.bench.closed_loop import NullRecorder; from uptor_sim.viz.plots import "
+        "TraceRecorder; r = NullRecorder(); r.begin(None); r.record(0, {}, {}, None); r.end(None); "
+        "assert 'rerun' not in sys.modules, 'rerun imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
-    with NullRecorder() as recorder:
-        assert recorder.log_env_step(0, {}, {}) is None
+    with pytest.raises(UptorSimError, match="path"):
+        RerunRecorder(None)
 
 
 # --- forecast windows ------------------------------------------------------------------------------------
@@ -372,51 +372,41 @@ def test_closest_approach_and_arena_boxes_by_hand() -> None:
 # --- one real episode ------------------------------------------------------------------------------------
 
 
-def _toward_goal(observation: dict[str, np.ndarray], info: dict[str, Any]) -> PolicyStep:
-    """Drive at the goal; the forecast is the true future (an oracle), the error of a hold-still guess a scalar."""
-    forward_m, left_m = (float(v) for v in observation["goal"])
-    heading = math.atan2(left_m, forward_m)
-    action = np.array([0.6 * max(0.0, math.cos(heading)), np.clip(1.5 * heading, -1.0, 1.0)], np.float32)
-    people = int(info["num_people"])
-    future = np.asarray(info["people_future"])[:people]
-    hold_error_m = float(np.linalg.norm(future[:, -1] - np.asarray(info["people_keypoints"])[:people], axis=-1).mean())
-    return PolicyStep(action, forecast=future, scalars={"hold_error_m": hold_error_m})
-
-
 @pytest.mark.data
-def test_real_episode_records_end_to_end_and_changes_nothing(data_root: Path, tmp_path: Path) -> None:
-    import gymnasium as gym
+def test_recorded_episode_is_the_benchmark_episode(data_root: Path, tmp_path: Path) -> None:
+    from uptor_sim.bench.closed_loop import TIMING_FIELDS, Jitter, run_episode
 
-    import uptor_sim  # noqa: F401  (registers the environment)
-    from uptor_sim.sim.scenario import load_scenario
-
-    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "crossing.yaml")
-    env = gym.make("uptor_sim/HumanNav-v0", scenario=scenario)
-    steps = 25
+    jitter = Jitter(time_offset_s=0.5, position_m=0.2, heading_rad=0.1)
+    options = {"jitter": jitter, "time_limit_s": 3.0, "sensor": "perfect"}  # everyone seen from the start
     path = tmp_path / "episode.rrd"
-    recorded = record_episode(path, env, _toward_goal, scenario, seed=3, max_steps=steps)
-    plain = record_episode(None, env, _toward_goal, scenario, seed=3, max_steps=steps)
-    env.close()
-    assert plain.path is None and recorded.path == path
-    np.testing.assert_array_equal(recorded.robot_pose, plain.robot_pose)
-    np.testing.assert_array_equal(recorded.clearance_m, plain.clearance_m)
-    assert recorded.times_s.shape == (steps + 1,) and recorded.people_root_xy.shape == (2, steps + 1, 2)
+    result, trace = record_episode(path, "crossing", "oracle", 3, 0.2, **options)
+    plain = run_episode("crossing", "oracle", 3, 0.2, **options)
+
+    def untimed(record: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in record.items() if k not in TIMING_FIELDS}
+
+    assert untimed(result.to_dict()) == untimed(plain.to_dict())  # recording changes nothing
+    steps = result.steps
+    assert trace.times_s.shape == (steps + 1,) and trace.people_root_xy.shape == (2, steps + 1, 2)
+    assert trace.scenario.time_limit_s == 3.0
+    path_m = np.linalg.norm(np.diff(trace.robot_pose[:, :2], axis=0), axis=1).sum()
+    assert path_m == pytest.approx(result.path_length_m, abs=1e-6)
 
     rows = _rows(path)
     every_step = ("/world/robot", "/world/people/0/true", "/world/people/1/observed", "/metrics/clearance_m")
     for entity in every_step:
         assert [row["step"] for row in rows[entity]] == list(range(steps + 1)), entity
     assert "/world/walls" in rows and "/world/goal" in rows
-    # the policy's forecast and scalars come on every step but the last (no decision is taken after it)
-    for entity in ("/world/people/0/forecast/root", "/metrics/hold_error_m"):
+    # the controller's forecast and compute time come on every step but the last (no decision after it)
+    for entity in ("/world/people/0/forecast/root", "/metrics/controller_ms"):
         assert [row["step"] for row in rows[entity]] == list(range(steps)), entity
     (robot,) = rows["/world/robot"][-1]["Transform3D:translation"]
-    np.testing.assert_allclose(robot[:2], recorded.robot_pose[-1, :2], atol=1e-5)
+    np.testing.assert_allclose(robot[:2], trace.robot_pose[-1, :2], atol=1e-5)
     png = plot_episode_topdown(
         tmp_path / "episode.png",
-        recorded.robot_pose[:, :2],
-        list(recorded.people_root_xy),
-        scenario.arena,
-        recorded.closest_approach(),
+        trace.robot_pose[:, :2],
+        list(trace.people_root_xy),
+        trace.scenario.arena,
+        trace.closest_approach(),
     )
     assert matplotlib.image.imread(png).shape[:2] == (TOPDOWN_SIZE_PX[1], TOPDOWN_SIZE_PX[0])

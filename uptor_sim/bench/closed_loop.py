@@ -25,13 +25,16 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from uptor_sim.control.geometry import body_capsules, clearance
+from uptor_sim.bench.metrics import EpisodeStates, social_metrics
+from uptor_sim.control.geometry import body_capsules, person_clearance
 from uptor_sim.control.planner import (
     NAV17_RADII_M,
+    CostToGo,
     Forecaster,
     HumanAwareController,
     PlannerConfig,
     PlanStep,
+    StaticMap,
     make_forecaster,
 )
 from uptor_sim.errors import ScenarioError
@@ -41,6 +44,7 @@ from uptor_sim.resources import scenarios_dir, suites_file
 from uptor_sim.sim.robot import ROBOT_HEIGHT_M
 from uptor_sim.sim.scenario import Scenario, load_scenario
 from uptor_sim.sim.sensor import SensorConfig
+from uptor_sim.skeletons import get_skeleton
 
 __all__ = [
     "DEFAULT_PLANNER",
@@ -61,12 +65,14 @@ __all__ = [
     "prepare_episode",
     "run_episode",
     "scenario_file",
+    "static_shortest_path_m",
 ]
 
 SCENARIOS_DIR = scenarios_dir()
 SUITES_FILE = suites_file()
 INTRUSION_DISTANCE_M = 0.5
 ROBOT_HEIGHT_RANGE_M = (0.0, ROBOT_HEIGHT_M)  # the robot chassis, from the floor to its top
+NAV17_ROOT = get_skeleton("nav17").root  # the joint whose planar position is a person's position
 HISTORY_S = 1.0  # how much sensor history the observation keeps (what nav-2s observes)
 DEFAULT_PLANNER = "sampling"
 TIMING_FIELDS = ("controller_ms_mean", "controller_ms_p95", "predict_ms_mean", "wall_s")
@@ -182,6 +188,17 @@ class EpisodeResult:
     time_to_goal_s: float
     path_length_m: float
     mean_abs_jerk_mps3: float
+    collision_fault: str  # robot, person or none (bench.metrics.SocialMetrics, docs/control.md)
+    contact_speed_mps: float
+    min_ttc_s: float
+    spl: float
+    shortest_path_m: float
+    path_irregularity_rad_per_m: float
+    time_not_moving_s: float
+    time_within_0_5m_robot_s: float
+    time_within_0_5m_person_s: float
+    time_within_1_2m_robot_s: float
+    time_within_1_2m_person_s: float
     ade_tr_m: float
     mpjpe_global_m: float
     forecasts: int
@@ -272,25 +289,30 @@ def make_env(scenario: Scenario, horizon_s: float) -> Any:
     )
 
 
-def _true_clearance(info: Mapping[str, Any], robot_radius_m: float) -> float:
-    """Exact clearance from the robot's cylinder to the true nav17 bodies of the people present."""
-    capsules = body_capsules(info["people_keypoints"], NAV17_RADII_M, present=info["people_active"])
+def _people_clearance(info: Mapping[str, Any], robot_radius_m: float) -> np.ndarray:
+    """``[P]`` exact clearance from the robot's cylinder to each person's true nav17 body (inf if absent)."""
+    people = int(info["num_people"])
+    capsules = body_capsules(info["people_keypoints"][:people], NAV17_RADII_M, present=info["people_active"][:people])
     xy = np.asarray(info["robot_pose"][:2])
-    return float(clearance(xy, robot_radius_m, capsules, height_range_m=ROBOT_HEIGHT_RANGE_M))
+    return person_clearance(xy, robot_radius_m, capsules, height_range_m=ROBOT_HEIGHT_RANGE_M).reshape(people)
 
 
 class _Scores:
-    """Accumulates one episode's per-step quantities."""
+    """Accumulates one episode's per-step quantities: the states for the metrics, forecast errors, timings."""
 
     def __init__(self, info: Mapping[str, Any], robot_radius_m: float) -> None:
         self.robot_radius_m = robot_radius_m
-        self.positions = [np.asarray(info["robot_pose"][:2], dtype=np.float64)]
-        self.clearances = [_true_clearance(info, robot_radius_m)]
+        self.poses: list[np.ndarray] = []
+        self.people_xy: list[np.ndarray] = []
+        self.active: list[np.ndarray] = []
+        self.clearances: list[np.ndarray] = []
+        self.contacts: list[np.ndarray] = []
         self.ade: list[np.ndarray] = []
         self.mpjpe: list[np.ndarray] = []
         self.compute_s: list[float] = []
         self.predict_s: list[float] = []
         self.infeasible = 0
+        self.step(info)
 
     def forecast_errors(self, controller: HumanAwareController, info: Mapping[str, Any]) -> None:
         """Score this step's fresh forecasts against the true future of the same people."""
@@ -310,11 +332,29 @@ class _Scores:
     @property
     def steps(self) -> int:
         """Control steps taken so far."""
-        return len(self.positions) - 1
+        return len(self.poses) - 1
 
     def step(self, info: Mapping[str, Any]) -> None:
-        self.positions.append(np.asarray(info["robot_pose"][:2], dtype=np.float64))
-        self.clearances.append(_true_clearance(info, self.robot_radius_m))
+        """Keep the state the env reached: robot pose, people's roots and presence, clearances, contacts."""
+        people = int(info["num_people"])
+        self.poses.append(np.asarray(info["robot_pose"], dtype=np.float64))
+        self.people_xy.append(np.asarray(info["people_keypoints"][:people, NAV17_ROOT, :2], dtype=np.float64))
+        self.active.append(np.asarray(info["people_active"][:people], dtype=bool))
+        self.clearances.append(_people_clearance(info, self.robot_radius_m))
+        self.contacts.append(np.asarray(info["human_contact"][:people], dtype=bool))
+
+    def states(self, dt_s: float) -> EpisodeStates:
+        """The episode's states as arrays, for :func:`~uptor_sim.bench.metrics.social_metrics`."""
+        poses = np.stack(self.poses)
+        return EpisodeStates(
+            dt_s=dt_s,
+            robot_xy=poses[:, :2],
+            robot_yaw_rad=poses[:, 2],
+            people_xy=np.stack(self.people_xy),
+            active=np.stack(self.active),
+            clearance_m=np.stack(self.clearances),
+            contact=np.stack(self.contacts),
+        )
 
     def plan(self, controller: HumanAwareController) -> None:
         self.compute_s.append(controller.last.compute_s)
@@ -394,7 +434,8 @@ def run_episode(
             scores.step(info)
         recorder.record(scores.steps, observation, info, None)
         labels = _Labels(predictor_name or forecaster.name, planner, "scenario" if sensor is None else sensor)
-        result = _result(episode, labels, seed, info, scores, controller.dt_s, start)
+        shortest_m = static_shortest_path_m(episode, config)
+        result = _result(episode, labels, seed, info, scores, controller.dt_s, shortest_m, start)
     finally:
         env.close()
         recorder.end(result)
@@ -409,6 +450,20 @@ class _Labels(NamedTuple):
     sensor: str
 
 
+def static_shortest_path_m(scenario: Scenario, config: PlannerConfig) -> float:
+    """The shortest way from the robot's start into its goal region around walls and obstacles (no people).
+
+    Read off the controller's static wavefront field (:class:`~uptor_sim.control.planner.CostToGo`) at
+    the start, less the goal tolerance: the reference path of ``spl``.
+    """
+    robot = scenario.robot
+    field = CostToGo(
+        StaticMap.from_arena(scenario.arena), np.array([robot.goal.x, robot.goal.y]), config.robot_radius_m,
+        config.grid_resolution_m,
+    )  # fmt: skip
+    return max(float(field(np.array([robot.start.x, robot.start.y]))) - robot.goal_tolerance_m, 0.0)
+
+
 def _result(
     scenario: Scenario,
     labels: _Labels,
@@ -416,6 +471,7 @@ def _result(
     info: Mapping[str, Any],
     scores: _Scores,
     dt_s: float,
+    shortest_path_m: float,
     start_s: float,
 ) -> EpisodeResult:
     import time
@@ -424,9 +480,12 @@ def _result(
     wall = bool(info["wall_contact"])
     reached = bool(info["goal_reached"]) and not (human or wall)
     outcome = "collision" if human else "wall" if wall else "goal" if reached else "timeout"
-    positions = np.stack(scores.positions)
+    states = scores.states(dt_s)
+    goal_xy = np.array([scenario.robot.goal.x, scenario.robot.goal.y])
+    social = social_metrics(states, reached, shortest_path_m, goal_xy)
+    positions = states.robot_xy
     steps = len(positions) - 1
-    clearances = np.asarray(scores.clearances)
+    clearances = states.clearance_m.min(axis=1, initial=np.inf)
     jerk = np.linalg.norm(np.diff(positions, n=3, axis=0), axis=1) / dt_s**3
     compute_ms = np.asarray(scores.compute_s) * 1e3
     return EpisodeResult(
@@ -445,6 +504,7 @@ def _result(
         time_to_goal_s=float(info["time_s"]) if reached else math.nan,
         path_length_m=float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
         mean_abs_jerk_mps3=float(jerk.mean()) if jerk.size else math.nan,
+        **asdict(social),
         ade_tr_m=_mean(scores.ade),
         mpjpe_global_m=_mean(scores.mpjpe),
         forecasts=int(sum(len(a) for a in scores.ade)),

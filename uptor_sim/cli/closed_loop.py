@@ -160,30 +160,15 @@ def replay_episode(
     jitter: Any = None,
     time_limit_s: float | None = None,
 ) -> tuple[Any, Any]:
-    """Run the seeded episode again through ``record_episode`` (recording it when ``rrd_path`` is given).
+    """Run the seeded episode through ``record_episode`` (the benchmark's own loop), recording it to ``rrd_path``.
 
-    Returns the episode's trace and its scenario. The replay computes exactly what ``run_episode`` did with
-    the same arguments: same scenario, jitter, seed and controller; logging only reads.
+    Returns the episode's trace and its scenario.
     """
-    from uptor_sim.bench.closed_loop import make_env, prepare_episode
-    from uptor_sim.control.planner import HumanAwareController, PlannerConfig
-    from uptor_sim.viz.rerun import PolicyStep, record_episode
+    from uptor_sim.viz.rerun import record_episode
 
-    config = PlannerConfig()
-    scenario = prepare_episode(scenario_ref, seed, drop_rate, jitter=jitter, time_limit_s=time_limit_s)
-    controller = HumanAwareController.from_scenario(scenario, predictor, config)
-    env = make_env(scenario, config.horizon_s)
-
-    def policy(observation: dict, info: dict) -> PolicyStep:
-        action = controller.act(observation, info)
-        step = controller.last
-        return PolicyStep(action, forecast=step.forecast, scalars={"controller_ms": step.compute_s * 1e3})
-
-    try:
-        trace = record_episode(rrd_path, env, policy, scenario=scenario, seed=seed)
-    finally:
-        env.close()
-    return trace, scenario
+    _, trace = record_episode(rrd_path, scenario_ref, predictor, seed, drop_rate, jitter=jitter,
+                              time_limit_s=time_limit_s)  # fmt: skip
+    return trace, trace.scenario
 
 
 def plot_trace(path: Path, trace: Any, scenario: Any, predictor: str, seed: int) -> Path:

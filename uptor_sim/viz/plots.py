@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -23,7 +23,9 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from uptor_sim.sim.scenario import Arena
+    from uptor_sim.bench.closed_loop import EpisodeResult
+    from uptor_sim.control.planner import PlanStep
+    from uptor_sim.sim.scenario import Arena, Scenario
 
 __all__ = [
     "DPI",
@@ -32,6 +34,8 @@ __all__ = [
     "TOPDOWN_SIZE_PX",
     "ArenaBoxes",
     "ClosestApproach",
+    "EpisodeTrace",
+    "TraceRecorder",
     "arena_boxes",
     "closest_approach",
     "plot_episode_topdown",
@@ -112,6 +116,63 @@ def closest_approach(
         clearance_m=float(clearance[step, person]),
         person=int(person),
     )
+
+
+@dataclass(frozen=True)
+class EpisodeTrace:
+    """What an episode did, per control step: enough for plots and summaries without a recording."""
+
+    scenario: Scenario  # the episode's own (jittered) scenario: arena, goal
+    times_s: np.ndarray  # [T]
+    robot_pose: np.ndarray  # [T, 3] x m, y m, yaw rad
+    people_root_xy: np.ndarray  # [P, T, 2] m, NaN while a person is absent
+    clearance_m: np.ndarray  # [T, P] m (the env's), inf while a person is absent
+
+    def closest_approach(self) -> ClosestApproach | None:
+        """The moment of least clearance (None when nobody was ever present)."""
+        return closest_approach(self.times_s, self.robot_pose[:, :2], self.people_root_xy, self.clearance_m)
+
+
+class TraceRecorder:
+    """A :class:`~uptor_sim.bench.closed_loop.Recorder` keeping an episode's :class:`EpisodeTrace` for plots."""
+
+    def __init__(self) -> None:
+        self._scenario: Scenario | None = None
+        self._rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.result: EpisodeResult | None = None
+
+    def begin(self, scenario: Scenario) -> None:
+        self._scenario, self._rows, self.result = scenario, [], None
+
+    def record(self, step: int, observation: Mapping[str, Any], info: Mapping[str, Any], plan: PlanStep | None) -> None:
+        """Keep the state's time, robot pose, people's roots (nav17 pelvis) and presence, and clearances."""
+        people = int(info["num_people"])
+        root = get_skeleton("nav17").root  # info keypoints are nav17
+        self._rows.append(
+            (
+                float(info["time_s"]),
+                np.asarray(info["robot_pose"], dtype=np.float64),
+                np.asarray(info["people_keypoints"])[:people, root, :2],
+                np.asarray(info["people_active"])[:people],
+                np.asarray(info["clearance_m"], dtype=np.float64)[:people],
+            )
+        )
+
+    def end(self, result: EpisodeResult | None) -> None:
+        self.result = result
+
+    def trace(self) -> EpisodeTrace:
+        """The recorded episode's trace (after the episode has run)."""
+        if self._scenario is None or not self._rows:
+            raise UptorSimError("TraceRecorder: no episode recorded yet (run_episode(..., recorder=this) first)")
+        times, poses, roots, active, clearance = (np.stack(column) for column in zip(*self._rows, strict=True))
+        return EpisodeTrace(
+            scenario=self._scenario,
+            times_s=times,
+            robot_pose=poses,
+            people_root_xy=np.where(active[..., None], roots, np.nan).transpose(1, 0, 2),
+            clearance_m=clearance,
+        )
 
 
 # --- figures ------------------------------------------------------------------------------------------------

@@ -14,8 +14,7 @@ recording is made.
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
@@ -26,26 +25,24 @@ from uptor_sim.errors import DataFormatError, UptorSimError
 from uptor_sim.forecast.predictor import Forecast
 from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, ROBOT_HEIGHT_M
 from uptor_sim.skeletons import Skeleton, get_skeleton, registered_skeletons
-from uptor_sim.viz.plots import ClosestApproach, arena_boxes, closest_approach
+from uptor_sim.viz.plots import EpisodeTrace, TraceRecorder, arena_boxes
 
 if TYPE_CHECKING:
-    import gymnasium as gym
     import rerun as rr
     import rerun.blueprint as rrb
 
+    from uptor_sim.bench.closed_loop import EpisodeResult
+    from uptor_sim.control.planner import PlanStep
     from uptor_sim.sim.scenario import Arena, Scenario
 
 __all__ = [
     "APPLICATION_ID",
     "EpisodeRecorder",
-    "EpisodeTrace",
-    "NullRecorder",
     "ObservedPeople",
-    "PolicyStep",
+    "RerunRecorder",
     "SensorView",
     "TrackedForecast",
     "episode_blueprint",
-    "open_episode_recorder",
     "open_recording",
     "people_from_slots",
     "record_episode",
@@ -530,117 +527,70 @@ def _forecast_rows(
     return per_person, people_from_slots(valid, ids, track_ids)[0] & present
 
 
-class NullRecorder:
-    """Stands in for :class:`EpisodeRecorder` when recording is off: every call does nothing."""
+class RerunRecorder:
+    """A :class:`~uptor_sim.bench.closed_loop.Recorder` that records an episode of ``run_episode`` with rerun.
 
-    def log_step(self, *args: Any, **kwargs: Any) -> None:
-        """Discard the step."""
+    It writes ``path`` (``.rrd``) and/or streams to a spawned viewer: the episode's world when it begins,
+    then every control step with the controller's forecast and compute time (``controller_ms``), and the
+    state after the last step without a decision. ``options`` go to :class:`EpisodeRecorder`.
+    """
 
-    def log_env_step(self, *args: Any, **kwargs: Any) -> None:
-        """Discard the step."""
+    def __init__(self, path: str | Path | None, *, spawn: bool = False, **options: Any) -> None:
+        if path is None and not spawn:
+            raise UptorSimError("RerunRecorder: give a path to write, spawn=True, or both")
+        self.path = None if path is None else Path(path)
+        self._spawn, self._options = spawn, options
+        self._recorder: EpisodeRecorder | None = None
 
-    def close(self) -> None:
-        """Nothing to finish."""
+    def begin(self, scenario: Scenario) -> None:
+        stream = open_recording(self.path, spawn=self._spawn)
+        self._recorder = EpisodeRecorder.for_scenario(stream, scenario, **self._options)
 
-    def __enter__(self) -> NullRecorder:
-        return self
+    def record(self, step: int, observation: Mapping[str, Any], info: Mapping[str, Any], plan: PlanStep | None) -> None:
+        if self._recorder is None:
+            raise UptorSimError("RerunRecorder: record() before begin()")
+        if plan is None:
+            self._recorder.log_env_step(step, observation, info)
+        else:
+            scalars = {"controller_ms": plan.compute_s * 1e3}
+            self._recorder.log_env_step(step, observation, info, forecast=plan.forecast, scalars=scalars)
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def open_episode_recorder(
-    path: str | Path | None, scenario: Scenario, *, spawn: bool = False, **options: Any
-) -> EpisodeRecorder | NullRecorder:
-    """A recorder of ``scenario`` writing ``path`` and/or a spawned viewer, or a :class:`NullRecorder` with neither."""
-    if path is None and not spawn:
-        return NullRecorder()
-    return EpisodeRecorder.for_scenario(open_recording(path, spawn=spawn), scenario, **options)
+    def end(self, result: EpisodeResult | None) -> None:
+        """Finish the file (also when the episode raised)."""
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
 
 
 # --- one recorded episode --------------------------------------------------------------------------------
 
 
-class PolicyStep(NamedTuple):
-    """What a policy may return instead of a bare action: the action plus what to draw beside it."""
-
-    action: np.ndarray
-    forecast: Forecast | TrackedForecast | np.ndarray | None = None  # see EpisodeRecorder.log_env_step
-    forecast_track_ids: np.ndarray | None = None  # [N]
-    scalars: Mapping[str, float] | None = None
-
-
-@dataclass(frozen=True)
-class EpisodeTrace:
-    """What an episode did, per control step: enough for plots and summaries without the recording."""
-
-    times_s: np.ndarray  # [T]
-    robot_pose: np.ndarray  # [T, 3] x m, y m, yaw rad
-    people_root_xy: np.ndarray  # [P, T, 2] m, NaN while a person is absent
-    clearance_m: np.ndarray  # [T, P] m, inf while a person is absent
-    terminated: bool
-    truncated: bool
-    path: Path | None  # the .rrd written, if any
-
-    def closest_approach(self) -> ClosestApproach | None:
-        """The moment of least clearance (None when nobody was ever present)."""
-        return closest_approach(self.times_s, self.robot_pose[:, :2], self.people_root_xy, self.clearance_m)
-
-
 def record_episode(
     path: str | Path | None,
-    env: gym.Env,
-    policy: Callable[[dict[str, np.ndarray], dict[str, Any]], np.ndarray | PolicyStep],
-    scenario: Scenario,
+    scenario: str | Path | Scenario,
+    predictor: str | Path | Any = "constant_velocity",
+    seed: int = 0,
+    drop_rate: float | None = None,
     *,
-    seed: int | None = None,
-    options: dict[str, Any] | None = None,
-    max_steps: int | None = None,
     spawn: bool = False,
-    **recorder_options: Any,
-) -> EpisodeTrace:
-    """Run one episode of a ``HumanNav-v0`` env with ``policy(obs, info)``, recording it to ``path`` (``.rrd``).
+    recorder_options: Mapping[str, Any] | None = None,
+    **episode: Any,
+) -> tuple[EpisodeResult, EpisodeTrace]:
+    """Run the benchmark's episode (:func:`~uptor_sim.bench.closed_loop.run_episode`), recording it to ``path``.
 
-    ``scenario`` is the episode's (its arena and goal are drawn); the policy returns an action or a
-    :class:`PolicyStep` (action, forecast, scalars). The episode ends when the env terminates or truncates,
-    or after ``max_steps`` steps; the state after the last step is logged too (without a decision). With
-    ``path=None`` and no ``spawn`` nothing is recorded and rerun is not imported; the trace is returned
-    either way. ``recorder_options`` go to :class:`EpisodeRecorder`.
+    The same loop as the benchmark, with a :class:`RerunRecorder` (when ``path`` or ``spawn`` is given) and a
+    :class:`~uptor_sim.viz.plots.TraceRecorder` attached, so the recording, the plot and the metrics are of
+    one and the same episode. ``episode`` holds run_episode's keyword arguments (``sensor``, ``jitter``,
+    ``time_limit_s``, ``config``, ``planner``, ...). Returns the episode's result and its trace.
     """
-    observation, info = env.reset(seed=seed, options=options)
-    infos: list[Mapping[str, Any]] = []
-    terminated = truncated = False
-    with open_episode_recorder(path, scenario, spawn=spawn, **recorder_options) as recorder:
-        for step in itertools.count():
-            finished = terminated or truncated or step == max_steps
-            decision = None if finished else policy(observation, info)
-            if decision is not None and not isinstance(decision, PolicyStep):
-                decision = PolicyStep(np.asarray(decision))
-            drawn = {} if decision is None else decision._asdict()
-            drawn.pop("action", None)
-            recorder.log_env_step(step, observation, info, **drawn)
-            infos.append(info)
-            if decision is None:
-                break
-            observation, _, terminated, truncated, info = env.step(decision.action)
-    return _trace(infos, terminated, truncated, None if path is None else Path(path))
+    from uptor_sim.bench.closed_loop import Recorders, run_episode
 
-
-def _trace(infos: Sequence[Mapping[str, Any]], terminated: bool, truncated: bool, path: Path | None) -> EpisodeTrace:
-    """The per-step record of an episode from the env's info dicts."""
-    people = int(infos[0]["num_people"])
-    root = get_skeleton("nav17").root  # info keypoints are nav17
-    active = np.stack([np.asarray(i["people_active"])[:people] for i in infos])
-    roots = np.stack([np.asarray(i["people_keypoints"])[:people, root, :2] for i in infos])
-    return EpisodeTrace(
-        times_s=np.array([float(i["time_s"]) for i in infos]),
-        robot_pose=np.stack([np.asarray(i["robot_pose"], dtype=np.float64) for i in infos]),
-        people_root_xy=np.where(active[..., None], roots, np.nan).transpose(1, 0, 2),
-        clearance_m=np.stack([np.asarray(i["clearance_m"], dtype=np.float64)[:people] for i in infos]),
-        terminated=bool(terminated),
-        truncated=bool(truncated),
-        path=path,
-    )
+    trace = TraceRecorder()
+    recorder = trace
+    if path is not None or spawn:
+        recorder = Recorders(RerunRecorder(path, spawn=spawn, **(recorder_options or {})), trace)
+    result = run_episode(scenario, predictor, seed, drop_rate, recorder=recorder, **episode)
+    return result, trace.trace()
 
 
 # --- forecast windows ------------------------------------------------------------------------------------
