@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from uptor_sim.cli.args import output_folder, positive_int
 from uptor_sim.errors import DataNotFoundError, UptorSimError
 from uptor_sim.motion import sources
 from uptor_sim.motion.clip import MotionClip
@@ -47,7 +48,7 @@ def register(commands: Any, bench: Any) -> None:
 
     export = actions.add_parser("export-darko", help="write a clip as a DARKO trial (.npy + darko.yaml)")
     export.add_argument("file", type=Path)
-    export.add_argument("out", type=Path)
+    export.add_argument("out", type=output_folder, help="folder for <Train|Test>/<trial>.npy and darko.yaml")
     export.add_argument("--trial", default=None, help="trial name (default: the file name without suffix)")
     export.add_argument(
         "--split", choices=("train", "test"), default=None, help="default: the clip's split by trial (DARKO has no val)"
@@ -65,9 +66,9 @@ def register(commands: Any, bench: Any) -> None:
     fetch.set_defaults(func=_fetch)
 
     bench_data = bench.add_parser("data", help="load times of every CMU BVH (text and cache) and ETH/UCY folds")
-    bench_data.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for bench_data.json")
+    bench_data.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_data.json")
     bench_data.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA)")
-    bench_data.add_argument("--repeat", type=int, default=3, help="passes per measurement; the best is reported")
+    bench_data.add_argument("--repeat", type=positive_int, default=3, help="passes per measurement (best reported)")
     bench_data.set_defaults(func=_bench)
 
 

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from uptor_sim.cli.args import file_with_suffix, fraction, output_folder, positive_float, positive_int
+
 PREDICTOR_HELP = (
     "comma-separated predictors: uptor (the --checkpoint), uptor_interp (the same checkpoint, gaps interpolated, "
     "mask all-valid), constant_velocity, zero_velocity, and NAME=CHECKPOINT for any other model, e.g. "
@@ -18,21 +20,21 @@ def register(commands: Any, bench: Any) -> None:
     train.add_argument("--protocol", default="nav-2s", help="cmu-paper, nav-2s or darko (default nav-2s)")
     train.add_argument("--data", default=None, help="comma-separated sources (default: the protocol's)")
     train.add_argument("--config", default="compact", help="model configuration: compact or paper")
-    train.add_argument("--joint-dim", type=int, default=None, help="override the configuration's joint_dim")
-    train.add_argument("--out", type=Path, required=True, help="folder for best.pt, last.pt and log.jsonl")
-    train.add_argument("--epochs", type=int, default=40)
-    train.add_argument("--batch-size", type=int, default=64)
-    train.add_argument("--lr", type=float, default=1e-3)
-    train.add_argument("--drop-max", type=float, default=0.5, help="largest fraction of observed frames dropped")
+    train.add_argument("--joint-dim", type=positive_int, default=None, help="override the configuration's joint_dim")
+    train.add_argument("--out", type=output_folder, required=True, help="folder for best.pt, last.pt and log.jsonl")
+    train.add_argument("--epochs", type=positive_int, default=40)
+    train.add_argument("--batch-size", type=positive_int, default=64)
+    train.add_argument("--lr", type=positive_float, default=1e-3)
+    train.add_argument("--drop-max", type=fraction, default=0.5, help="largest fraction of observed frames dropped")
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--time-budget-min", type=float, default=None, help="stop (and save) after this many minutes")
+    train.add_argument("--time-budget-min", type=positive_float, default=None, help="stop (and save) after N minutes")
     train.add_argument("--no-transform", action="store_true", help="ablation: no motion transformation")
     train.add_argument("--no-graph", action="store_true", help="ablation: linear joint embedding, no graph network")
-    train.add_argument("--stride", type=int, default=1, help="frames between training windows")
-    train.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    train.add_argument("--stride", type=positive_int, default=1, help="frames between training windows")
+    train.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
     train.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     train.add_argument("--resume", action="store_true", help="continue from --out/last.pt")
-    train.add_argument("--max-steps-per-epoch", type=int, default=None, help=argparse.SUPPRESS)
+    train.add_argument("--max-steps-per-epoch", type=positive_int, default=None, help=argparse.SUPPRESS)
     train.set_defaults(func=_train)
 
     evaluate = commands.add_parser("evaluate", help="score predictors on a protocol's test windows")
@@ -40,19 +42,19 @@ def register(commands: Any, bench: Any) -> None:
     evaluate.add_argument("--protocol", default="nav-2s")
     evaluate.add_argument("--clips", type=Path, nargs="+", default=None, help="evaluate on these files instead")
     evaluate.add_argument("--predictors", default="uptor,constant_velocity,zero_velocity", help=PREDICTOR_HELP)
-    evaluate.add_argument("--drop-rate", type=float, default=0.0, help="fraction of observed frames dropped")
-    evaluate.add_argument("--stride", type=int, default=1, help="frames between test windows")
+    evaluate.add_argument("--drop-rate", type=fraction, default=0.0, help="fraction of observed frames dropped")
+    evaluate.add_argument("--stride", type=positive_int, default=1, help="frames between test windows")
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--no-robustness", action="store_true", help="skip the translation/rotation table")
-    evaluate.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    evaluate.add_argument("--out", type=Path, default=None, help="write metrics.json and predictions.npz here")
+    evaluate.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
+    evaluate.add_argument("--out", type=output_folder, default=None, help="write metrics.json and predictions.npz here")
     evaluate.add_argument(
         "--rerun",
-        type=Path,
+        type=file_with_suffix(".rrd"),
         default=None,
         help="record observed, true and predicted skeletons of some test windows to this .rrd",
     )
-    evaluate.add_argument("--rerun-windows", type=int, default=8, help="how many windows, evenly spaced (default 8)")
+    evaluate.add_argument("--rerun-windows", type=positive_int, default=8, help="windows, evenly spaced (default 8)")
     evaluate.set_defaults(func=_evaluate)
 
 

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from uptor_sim.cli.args import non_negative_float, output_folder, positive_int
+
 CONFIGS = ("paper", "compact")
 SHAPES = {"nav-2s": (10, 20), "cmu-paper": (5, 10)}  # protocol: (observed frames, predicted frames)
 BATCHES = (1, 8, 32)
@@ -23,10 +25,10 @@ ROUNDS = 4  # latency rounds per case, alternating the configurations
 
 def register(commands: Any, bench: Any) -> None:
     parser = bench.add_parser("forecast", help="UPTor latency (paper and compact), parameters, training windows/s")
-    parser.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for bench_forecast.json")
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    parser.add_argument("--seconds", type=float, default=2.0, help="seconds measuring each case and model (default 2)")
-    parser.add_argument("--min-runs", type=int, default=20, help="fewest timed runs per case (default 20)")
+    parser.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_forecast.json")
+    parser.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--seconds", type=non_negative_float, default=2.0, help="seconds per case and model")
+    parser.add_argument("--min-runs", type=positive_int, default=20, help="fewest timed runs per case (default 20)")
     parser.add_argument("--seed", type=int, default=0)
     parser.set_defaults(func=_bench)
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from uptor_sim.cli.args import file_with_suffix, non_negative_float, output_folder, positive_int
+
 BENCH_PEOPLE = (1, 5, 10)
 BENCH_CLIPS = ("cmu:07_01", "cmu:07_02", "cmu:08_01", "cmu:08_02", "cmu:09_01", "cmu:07_03", "cmu:08_03")
 
@@ -19,18 +21,20 @@ BENCH_CLIPS = ("cmu:07_01", "cmu:07_02", "cmu:08_01", "cmu:08_02", "cmu:09_01", 
 def register(commands: Any, bench: Any) -> None:
     render = commands.add_parser("render", help="save a PNG of a scenario at a sim time")
     render.add_argument("scenario", type=Path, help="scenario YAML file")
-    render.add_argument("--out", type=Path, required=True, help="PNG file to write")
+    render.add_argument("--out", type=file_with_suffix(".png"), required=True, help="PNG file to write")
     render.add_argument("--camera", choices=("track", "top"), default="track")
-    render.add_argument("--time-s", type=float, default=0.0, help="sim time of the frame (the robot drives to it)")
-    render.add_argument("--width", type=int, default=960)
-    render.add_argument("--height", type=int, default=720)
+    render.add_argument(
+        "--time-s", type=non_negative_float, default=0.0, help="sim time of the frame (the robot drives to it)"
+    )
+    render.add_argument("--width", type=positive_int, default=960, help="image width in pixels")
+    render.add_argument("--height", type=positive_int, default=720, help="image height in pixels")
     render.add_argument("--seed", type=int, default=None, help="episode seed (default: the scenario's seed)")
     render.add_argument("--detections", action="store_true", help="mark the sensor's latest keypoints in yellow")
     render.set_defaults(func=_render)
 
     env = bench.add_parser("env", help="HumanNav-v0 steps per second with 1, 5 and 10 people; mj_step share")
-    env.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for bench_env.json")
-    env.add_argument("--steps", type=int, default=2000, help="timed env steps per people count")
+    env.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_env.json")
+    env.add_argument("--steps", type=positive_int, default=2000, help="timed env steps per people count")
     env.add_argument("--seed", type=int, default=0)
     env.set_defaults(func=_bench_env)
 

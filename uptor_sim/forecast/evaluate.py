@@ -158,7 +158,7 @@ def rigid_motion_robustness(
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     cells = [[f"{c:.3f}" if isinstance(c, float) else str(c) for c in row] for row in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
+    widths = [max([len(h), *(len(r[i]) for r in cells)]) for i, h in enumerate(headers)]  # a table may have no rows
     line = lambda r: "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True)))  # noqa: E731
     return "\n".join([line(headers), line(["-" * w for w in widths]), *(line(r) for r in cells)])
 
@@ -208,6 +208,8 @@ def _targets(scores: dict[str, Any], protocol: Protocol) -> tuple[dict[str, Any]
             value = overall["uptor"][full][metric]
             out[f"{metric}_vs_paper@{full}"] = {"value": value, "paper": paper, "met": value <= paper}
             rows.append([f"{metric} vs paper", full, value, f"<= {paper}", "yes" if value <= paper else "NO"])
+    if not rows:  # no baseline to compare with
+        return out, ""
     return out, "targets (uptor, clean input)\n" + _table(["ratio", "horizon", "value", "target", "met"], rows)
 
 
