@@ -16,6 +16,7 @@ Checkpoints are plain ``torch.save`` dictionaries (see :func:`save_checkpoint`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -23,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from uptor_sim.errors import CheckpointError, DataFormatError, UptorSimError
-from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, spread_radius, zero_velocity
 from uptor_sim.forecast.protocols import Protocol as ForecastProtocol
 from uptor_sim.forecast.protocols import get_protocol
 from uptor_sim.resources import checkpoint_path
@@ -112,8 +113,18 @@ class History:
 
     @property
     def frame_valid(self) -> np.ndarray:
-        """``[N, T]``: a frame is usable when all of its joints are valid."""
+        """``[N, T]``: a frame is complete when all of its joints are valid."""
         return self.valid if self.valid.ndim == 2 else self.valid.all(axis=2)
+
+    @property
+    def joint_valid(self) -> np.ndarray:
+        """``[N, T, J]`` per-joint validity (a per-frame mask broadcast over the joints)."""
+        return self.valid if self.valid.ndim == 3 else np.broadcast_to(self.valid[..., None], self.keypoints.shape[:3])
+
+    @property
+    def any_valid(self) -> np.ndarray:
+        """``[N]``: the person was seen at all (some joint of some frame is valid)."""
+        return self.joint_valid.any(axis=(1, 2))
 
     @property
     def now_s(self) -> np.ndarray:
@@ -123,12 +134,33 @@ class History:
 
 @dataclass(frozen=True, eq=False)
 class Forecast:
-    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories."""
+    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories.
+
+    ``radius90 [N, K, J]`` (float32 metres) is the radius of the ball around each predicted joint that holds the
+    true joint 90 % of the time, ``radius50`` the same for 50 %. A predictor that gives none gets the
+    constant-velocity baseline's (:func:`~uptor_sim.forecast.baselines.spread_radius`, by lead time), never zeros.
+    """
 
     keypoints: np.ndarray
     timestamps: np.ndarray
     defined: np.ndarray
     skeleton: Skeleton = field(default_factory=lambda: get_skeleton("nav17"))
+    radius90: np.ndarray | None = None
+    radius50: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        shape = np.asarray(self.keypoints).shape[:3]
+        times = np.asarray(self.timestamps, dtype=np.float64)
+        step_s = np.diff(times, axis=-1)[..., :1] if times.shape[-1] > 1 else np.full(times.shape[:-1] + (1,), 0.1)
+        lead_s = times - times[..., :1] + step_s
+        for name, level in (("radius90", 0.9), ("radius50", 0.5)):
+            value = getattr(self, name)
+            if value is None:
+                value = spread_radius(lead_s, shape[2], level=level)
+            value = np.asarray(value, dtype=np.float32)
+            if value.shape != shape:
+                raise DataFormatError(f"Forecast: field {name!r}: expected shape {shape}, found {value.shape}")
+            object.__setattr__(self, name, value)
 
 
 @runtime_checkable
@@ -147,14 +179,20 @@ def future_times(now_s: np.ndarray, rate_hz: float, horizon_s: float) -> np.ndar
 
 
 def _baseline_forecast(history: History, rate_hz: float, horizon_s: float, hold_still: bool) -> Forecast:
-    """A baseline forecast that reads the history as it is, at any rate and with any gaps."""
+    """A baseline forecast that reads the history as it is (per-joint validity, any rate, any gaps), with the
+    baseline's own error radii by lead time."""
     times = future_times(history.now_s, rate_hz, horizon_s)
-    valid = history.frame_valid
+    valid = history.valid
     if hold_still:
         keypoints = zero_velocity(history.keypoints, valid, times)
     else:
         keypoints = constant_velocity(history.keypoints, valid, history.timestamps, times, root=history.skeleton.root)
-    return Forecast(keypoints, times, valid.any(axis=1), history.skeleton)
+    defined = history.any_valid
+    lead_s = times - history.now_s[:, None]
+    name = "zero_velocity" if hold_still else "constant_velocity"
+    joints = history.skeleton.num_joints
+    radius90, radius50 = (spread_radius(lead_s, joints, baseline=name, level=q) for q in (0.9, 0.5))
+    return Forecast(keypoints, times, defined, history.skeleton, radius90, radius50)
 
 
 @dataclass(frozen=True)
@@ -343,7 +381,43 @@ def _read_payload(path: Path) -> dict[str, Any]:
     missing = [k for k in ("config", "skeleton", "joint_names", "protocol", "state_dict") if k not in payload]
     if missing:
         raise CheckpointError(f"{path}: missing fields {missing}")
+    for name, (kind, what) in _PAYLOAD_TYPES.items():
+        if name in payload and not kind(payload[name]):
+            raise CheckpointError(f"{path}: field {name!r}: expected {what}, found {type(payload[name]).__name__}")
     return payload
+
+
+def _is_str_list(value: object) -> bool:
+    return isinstance(value, list | tuple) and all(isinstance(v, str) for v in value)
+
+
+def _is_tensor_dict(value: object) -> bool:
+    import torch
+
+    return isinstance(value, dict) and all(isinstance(k, str) and torch.is_tensor(v) for k, v in value.items())
+
+
+_PAYLOAD_TYPES: dict[str, tuple[Callable[[object], bool], str]] = {
+    "config": (lambda v: isinstance(v, dict), "a dict of model settings"),
+    "skeleton": (lambda v: isinstance(v, str), "a skeleton name"),
+    "joint_names": (_is_str_list, "a list of joint names"),
+    "protocol": (lambda v: isinstance(v, str), "a protocol name"),
+    "protocol_spec": (lambda v: isinstance(v, dict), "a dict"),
+    "motion_transform": (lambda v: isinstance(v, bool), "true or false"),
+    "state_dict": (_is_tensor_dict, "a dict of parameter names to tensors"),
+    "meta": (lambda v: isinstance(v, dict), "a dict"),
+    "train_state": (lambda v: v is None or isinstance(v, dict), "a dict"),
+}
+"""What each checkpoint field must be: a file with a list as ``state_dict`` stops here, naming the field."""
+
+
+def _check_finite_weights(path: Path, state_dict: dict[str, torch.Tensor]) -> None:
+    """NaN or inf weights would drive the robot with NaN forecasts: refuse them, naming the first tensor."""
+    import torch
+
+    bad = next((k for k, v in state_dict.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
+    if bad is not None:
+        raise CheckpointError(f"{path}: field 'state_dict': weights {bad!r} are not finite (NaN or inf)")
 
 
 def load_checkpoint(
@@ -358,6 +432,7 @@ def load_checkpoint(
 
     path = Path(path)
     payload = _read_payload(path)
+    _check_finite_weights(path, payload["state_dict"])
     try:
         skeleton = get_skeleton(payload["skeleton"])
     except KeyError as exc:
@@ -499,6 +574,8 @@ class UPTorPredictor:
             canonical = self.model(inputs.observed, inputs.valid, inputs.obs_times_s, inputs.future_times_s)
             world = to_world(canonical, inputs.frame).cpu().numpy()
         world = np.where(defined[:, None, None, None], world, 0.0).astype(np.float32)
+        if not np.isfinite(world).all():
+            raise CheckpointError(f"{self.checkpoint.path}: the model's forecast is not finite (NaN or inf)")
         return Forecast(world, times, defined, self.skeleton)
 
 
