@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from uptor_sim.errors import CheckpointError, DataFormatError, UptorSimError
-from uptor_sim.forecast.baselines import constant_velocity, last_valid, spread_radius, zero_velocity
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
 from uptor_sim.forecast.protocols import Protocol as ForecastProtocol
 from uptor_sim.forecast.protocols import get_protocol
 from uptor_sim.resources import checkpoint_path
@@ -113,18 +113,8 @@ class History:
 
     @property
     def frame_valid(self) -> np.ndarray:
-        """``[N, T]``: a frame is complete when all of its joints are valid."""
+        """``[N, T]``: a frame is usable when all of its joints are valid."""
         return self.valid if self.valid.ndim == 2 else self.valid.all(axis=2)
-
-    @property
-    def joint_valid(self) -> np.ndarray:
-        """``[N, T, J]`` per-joint validity (a per-frame mask broadcast over the joints)."""
-        return self.valid if self.valid.ndim == 3 else np.broadcast_to(self.valid[..., None], self.keypoints.shape[:3])
-
-    @property
-    def any_valid(self) -> np.ndarray:
-        """``[N]``: the person was seen at all (some joint of some frame is valid)."""
-        return self.joint_valid.any(axis=(1, 2))
 
     @property
     def now_s(self) -> np.ndarray:
@@ -134,33 +124,12 @@ class History:
 
 @dataclass(frozen=True, eq=False)
 class Forecast:
-    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories.
-
-    ``radius90 [N, K, J]`` (float32 metres) is the radius of the ball around each predicted joint that holds the
-    true joint 90 % of the time, ``radius50`` the same for 50 %. A predictor that gives none gets the
-    constant-velocity baseline's (:func:`~uptor_sim.forecast.baselines.spread_radius`, by lead time), never zeros.
-    """
+    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories."""
 
     keypoints: np.ndarray
     timestamps: np.ndarray
     defined: np.ndarray
     skeleton: Skeleton = field(default_factory=lambda: get_skeleton("nav17"))
-    radius90: np.ndarray | None = None
-    radius50: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        shape = np.asarray(self.keypoints).shape[:3]
-        times = np.asarray(self.timestamps, dtype=np.float64)
-        step_s = np.diff(times, axis=-1)[..., :1] if times.shape[-1] > 1 else np.full(times.shape[:-1] + (1,), 0.1)
-        lead_s = times - times[..., :1] + step_s
-        for name, level in (("radius90", 0.9), ("radius50", 0.5)):
-            value = getattr(self, name)
-            if value is None:
-                value = spread_radius(lead_s, shape[2], level=level)
-            value = np.asarray(value, dtype=np.float32)
-            if value.shape != shape:
-                raise DataFormatError(f"Forecast: field {name!r}: expected shape {shape}, found {value.shape}")
-            object.__setattr__(self, name, value)
 
 
 @runtime_checkable
@@ -179,20 +148,14 @@ def future_times(now_s: np.ndarray, rate_hz: float, horizon_s: float) -> np.ndar
 
 
 def _baseline_forecast(history: History, rate_hz: float, horizon_s: float, hold_still: bool) -> Forecast:
-    """A baseline forecast that reads the history as it is (per-joint validity, any rate, any gaps), with the
-    baseline's own error radii by lead time."""
+    """A baseline forecast that reads the history as it is, at any rate and with any gaps."""
     times = future_times(history.now_s, rate_hz, horizon_s)
-    valid = history.valid
+    valid = history.frame_valid
     if hold_still:
         keypoints = zero_velocity(history.keypoints, valid, times)
     else:
         keypoints = constant_velocity(history.keypoints, valid, history.timestamps, times, root=history.skeleton.root)
-    defined = history.any_valid
-    lead_s = times - history.now_s[:, None]
-    name = "zero_velocity" if hold_still else "constant_velocity"
-    joints = history.skeleton.num_joints
-    radius90, radius50 = (spread_radius(lead_s, joints, baseline=name, level=q) for q in (0.9, 0.5))
-    return Forecast(keypoints, times, defined, history.skeleton, radius90, radius50)
+    return Forecast(keypoints, times, valid.any(axis=1), history.skeleton)
 
 
 @dataclass(frozen=True)
