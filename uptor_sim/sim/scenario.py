@@ -47,9 +47,9 @@ SkeletonChoice = Literal["nav17", "native"]
 
 
 class _Model(BaseModel):
-    """Strict, immutable base: unknown keys are errors, so a typo never passes silently."""
+    """Strict, immutable base: unknown keys and non-finite numbers (NaN, inf) are errors, never passed on."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --- arena ----------------------------------------------------------------------------------------
@@ -101,6 +101,19 @@ class Arena(_Model):
         """Whether ``(x, y)`` lies inside the floor, at least ``margin_m`` from its edges."""
         half_x, half_y = self.size_m[0] / 2 - margin_m, self.size_m[1] / 2 - margin_m
         return abs(x) <= half_x and abs(y) <= half_y
+
+    def obstacle_within(self, x: float, y: float, margin_m: float) -> str | None:
+        """The field path of the first obstacle closer than ``margin_m`` to ``(x, y)`` (or containing it), if any."""
+        for k, box in enumerate(self.boxes):
+            cos, sin = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
+            dx, dy = x - box.x, y - box.y
+            local = np.abs([cos * dx + sin * dy, -sin * dx + cos * dy]) - np.asarray(box.size_m[:2]) / 2
+            if math.hypot(*np.maximum(local, 0.0)) + min(float(local.max()), 0.0) < margin_m:
+                return f"arena.boxes[{k}]"
+        for k, cylinder in enumerate(self.cylinders):
+            if math.hypot(x - cylinder.x, y - cylinder.y) - cylinder.radius_m < margin_m:
+                return f"arena.cylinders[{k}]"
+        return None
 
 
 # --- robot ----------------------------------------------------------------------------------------
@@ -217,6 +230,18 @@ class Scenario(_Model):
                         f"robot.{field} ({point.x}, {point.y}) must lie inside the walls of the "
                         f"{self.arena.size_m[0]} x {self.arena.size_m[1]} m arena with {FOOTPRINT_RADIUS_M} m to spare"
                     )
+        # The robot's footprint must start clear of every obstacle, and fit at the goal within its tolerance.
+        goal_margin_m = max(0.0, FOOTPRINT_RADIUS_M - self.robot.goal_tolerance_m)
+        for field, point, margin_m in (
+            ("start", self.robot.start, FOOTPRINT_RADIUS_M),
+            ("goal", self.robot.goal, goal_margin_m),
+        ):
+            obstacle = self.arena.obstacle_within(point.x, point.y, margin_m)
+            if obstacle is not None:
+                raise ValueError(
+                    f"robot.{field} ({point.x}, {point.y}) is inside or within {margin_m:.2f} m of {obstacle}: "
+                    "the robot's footprint does not fit there"
+                )
         return self
 
     @property
@@ -271,6 +296,8 @@ def load_scenario(source: str | Path | Mapping[str, Any] | Scenario) -> Scenario
         spec = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: expected a UTF-8 YAML text file, found binary data at byte {exc.start}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f"line {mark.line + 1}: " if mark is not None else ""
