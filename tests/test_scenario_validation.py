@@ -82,3 +82,33 @@ def test_a_binary_file_is_refused_in_one_error(tmp_path: Path) -> None:
     path.write_bytes(bytes(range(256)) * 4)
     with pytest.raises(ScenarioError, match=r"binary\.yaml: expected a UTF-8 YAML text file"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("tiny:\n  scenarios: [crossing, 3]\n", r"tiny\.scenarios\[1\]: expected a name or mapping, found 3"),
+        ("tiny: [crossing, doorway]\n", r"tiny: expected a mapping with 'scenarios', found \['crossing'"),
+        ("tiny:\n", r"tiny: expected a mapping with 'scenarios', found None"),
+        ("tiny:\n  scenarios: []\n", r"tiny\.scenarios: expected a non-empty list of scenarios, found \[\]"),
+        ("tiny:\n  description: no list\n", r"tiny\.scenarios: expected a non-empty list of scenarios, found None"),
+        ("tiny: {scenarios: [crossing\n", r"expected a YAML suites file"),
+        ("- just\n- a list\n", r"no suite named 'tiny'; found list"),
+    ],
+)
+def test_suite_file_problems_are_one_scenario_error(tmp_path: Path, text: str, problem: str) -> None:
+    from uptor_sim.bench.closed_loop import load_suite
+
+    path = tmp_path / "suites.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=problem):
+        load_suite("tiny", path)
+
+
+def test_a_binary_suites_file_is_one_scenario_error(tmp_path: Path) -> None:
+    from uptor_sim.bench.closed_loop import load_suite
+
+    path = tmp_path / "suites.yaml"
+    path.write_bytes(bytes(range(128, 256)) * 4)
+    with pytest.raises(ScenarioError, match="expected a YAML suites file"):
+        load_suite("tiny", path)

@@ -121,11 +121,22 @@ def load_suite(name: str, path: str | Path = SUITES_FILE) -> Suite:
         suites = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read suites file ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"{path}: expected a YAML suites file ({type(exc).__name__}: {exc})") from None
     if not isinstance(suites, dict) or name not in suites:
-        found = sorted(suites) if isinstance(suites, dict) else type(suites).__name__
+        found = sorted(map(str, suites)) if isinstance(suites, dict) else type(suites).__name__
         raise ScenarioError(f"{path}: no suite named {name!r}; found {found}")
-    spec = dict(suites[name])
-    entries = [{"scenario": e} if isinstance(e, str) else dict(e) for e in spec.get("scenarios", [])]
+    spec = suites[name]
+    if not isinstance(spec, dict):
+        raise ScenarioError(f"{path}: {name}: expected a mapping with 'scenarios', found {spec!r}")
+    listed = spec.get("scenarios")
+    if not isinstance(listed, list) or not listed:
+        raise ScenarioError(f"{path}: {name}.scenarios: expected a non-empty list of scenarios, found {listed!r}")
+    bad = next((k for k, e in enumerate(listed) if not isinstance(e, str | dict)), None)
+    if bad is not None:
+        raise ScenarioError(f"{path}: {name}.scenarios[{bad}]: expected a name or mapping, found {listed[bad]!r}")
+    spec = dict(spec)
+    entries = [{"scenario": e} if isinstance(e, str) else dict(e) for e in listed]
     for entry in entries:  # names are files beside the suites file
         if isinstance(entry.get("scenario"), str) and not Path(entry["scenario"]).suffix:
             entry["scenario"] = str(path.parent / f"{entry['scenario']}.yaml")
