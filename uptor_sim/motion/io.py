@@ -7,10 +7,15 @@ load options and the loader version, so an edited file or a changed option is pa
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import json
 import os
+import tempfile
+import warnings
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -80,10 +85,14 @@ def load_clip(path: str | os.PathLike[str], *, cache: bool = True, **options: An
     if cached.is_file():
         try:
             return load_clip_npz(cached)
-        except DataFormatError:
-            cached.unlink(missing_ok=True)
+        except DataFormatError:  # empty, truncated or corrupt: parse the file again and replace the entry
+            with contextlib.suppress(OSError):
+                cached.unlink()
     clip = read(path, **options)
-    _write_atomically(cached, clip)
+    try:
+        _write_atomically(cached, clip)
+    except OSError as exc:  # an unwritable cache costs speed, never the load
+        warnings.warn(f"{cached.parent}: clip cache not written ({exc.strerror or exc})", stacklevel=2)
     return clip
 
 
@@ -98,9 +107,14 @@ def _cache_path(path: Path, options: dict[str, Any]) -> Path:
 def _write_atomically(target: Path, clip: MotionClip) -> None:
     """Write the cache entry through a temporary file so that a crash never leaves half a file."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_suffix(f".{os.getpid()}.tmp.npz")
-    save_clip_npz(clip, partial)
-    partial.replace(target)
+    handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=".tmp.npz")
+    os.close(handle)  # a name unique to this call: threads and processes never share one
+    partial = Path(name)
+    try:
+        save_clip_npz(clip, partial)
+        partial.replace(target)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def save_clip_npz(clip: MotionClip, path: str | os.PathLike[str]) -> Path:
@@ -126,9 +140,9 @@ def load_clip_npz(path: str | os.PathLike[str]) -> MotionClip:
             info = json.loads(str(data["info"]))
         skeleton = _skeleton(info["skeleton"], tuple(info["names"]), tuple(info["parents"]))
         meta = ClipMeta(**info["meta"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return MotionClip(joints=joints, timestamps=timestamps, valid=valid, skeleton=skeleton, meta=meta)
+    except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
         raise DataFormatError(f"{path}: not a saved clip ({type(exc).__name__}: {exc})") from None
-    return MotionClip(joints=joints, timestamps=timestamps, valid=valid, skeleton=skeleton, meta=meta)
 
 
 def _skeleton(name: str, names: tuple[str, ...], parents: tuple[int, ...]) -> Skeleton:
