@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from uptor_sim.control.geometry import body_capsules, clearance
 from uptor_sim.control.planner import (
     NAV17_RADII_M,
+    PLANNER_VARIANTS,
     CostToGo,
     HumanAwareController,
     OracleForecaster,
@@ -21,12 +23,16 @@ from uptor_sim.control.planner import (
     StaticMap,
     make_forecaster,
     observation_history,
+    planner_config,
     resample_poses,
 )
-from uptor_sim.errors import UptorSimError
+from uptor_sim.control.tracks import TrackMemory
+from uptor_sim.control.visibility import VisibilityMap
+from uptor_sim.errors import ScenarioError, UptorSimError
 from uptor_sim.forecast.predictor import ConstantVelocityPredictor, Forecast, History, ZeroVelocityPredictor
 from uptor_sim.sim.robot import DiffDriveController
 from uptor_sim.sim.scenario import RobotConfig
+from uptor_sim.sim.sensor import SensorConfig
 
 DT_S = 0.1
 HEIGHT = (0.0, 0.35)
@@ -241,7 +247,7 @@ def test_predictor_forecaster_puts_forecasts_on_the_plan_clock() -> None:
 
 def test_make_forecaster_names_and_user_predictors() -> None:
     assert make_forecaster("none").name == "none"
-    assert isinstance(make_forecaster("oracle"), OracleForecaster)
+    assert isinstance(make_forecaster("oracle"), OracleForecaster) and make_forecaster("oracle").name == "oracle"
     assert isinstance(make_forecaster("constant_velocity").predictor, ConstantVelocityPredictor)
 
     class Ahead:
@@ -261,19 +267,190 @@ def test_make_forecaster_names_and_user_predictors() -> None:
         make_forecaster("constant_acceleration")
 
 
-def test_oracle_reads_the_true_future_of_tracked_people() -> None:
+def _oracle_info() -> dict[str, np.ndarray]:
+    """Two people tracked (ids 4 and 9) and one never tracked, walking +x at 1 m/s from ``time_s`` 12."""
     future = STANDING[None, None] + np.arange(1, 21)[None, :, None, None] * np.array([0.1, 0, 0], np.float32)
-    future = np.concatenate([future, future + np.array([0.0, 3.0, 0.0])])
-    info = {
+    offsets = np.array([[0.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, -3.0, 0.0]], np.float32)
+    return {
         "time_s": 12.0,
-        "people_track_ids": np.array([4, -1]),
-        "people_active": np.array([True, True]),
-        "people_keypoints": np.stack([STANDING, STANDING + np.array([0.0, 3.0, 0.0])]),
-        "people_future": future,
+        "people_track_ids": np.array([4, -1, 9]),
+        "people_active": np.array([True, True, True]),
+        "people_keypoints": STANDING[None] + offsets[:, None],
+        "people_future": future + offsets[:, None, None],
         "future_times_s": 12.0 + np.arange(1, 21) * 0.1,
     }
-    forecast = OracleForecaster().forecast({}, info, 1.0, 1.0 + np.arange(21) * 0.1)
-    assert list(forecast.track_ids) == [4]  # the untracked person is not known
+
+
+def test_oracle_reads_the_true_future_of_the_people_the_observation_holds() -> None:
+    info = _oracle_info()
+    observation = {"track_ids": np.array([4, 9, -1]), "frame_valid": np.array([[0, 1], [0, 0], [0, 0]], np.int8)}
+    forecast = OracleForecaster().forecast(observation, info, 1.0, 1.0 + np.arange(21) * 0.1)
+    assert list(forecast.track_ids) == [4]  # 9 is tracked but not in the observation, the third never tracked
     assert np.allclose(forecast.keypoints[0, :, 0, 0], np.arange(21) * 0.1, atol=1e-6)
+    assert np.all(forecast.radius_m == 0.0)  # the truth has no spread
+    privileged = make_forecaster("oracle_privileged")
+    assert privileged.name == "oracle_privileged"
+    assert list(privileged.forecast(observation, info, 1.0, 1.0 + np.arange(21) * 0.1).track_ids) == [4, 9]
     with pytest.raises(UptorSimError, match="info"):
-        OracleForecaster().forecast({}, None, 0.0, np.zeros(3))
+        OracleForecaster().forecast(observation, None, 0.0, np.zeros(3))
+
+
+def test_planner_variants_switch_one_option_each() -> None:
+    full = planner_config("sampling")
+    assert full == PlannerConfig()
+    options = ("lost_tracks", "visibility", "hold_still", "forecast_spread", "joint_validity")
+    for name in PLANNER_VARIANTS:
+        changed = {k for k in options if getattr(planner_config(name), k) != getattr(full, k)}
+        assert len(changed) == (0 if name == "sampling" else len(options) - 1 if name == "sampling-legacy" else 1)
+    with pytest.raises(ScenarioError, match="sampling-no-memory"):
+        planner_config("samplng")
+
+
+def _lost_forecast(times_s: np.ndarray, track: int) -> PeopleForecast:
+    bodies = np.broadcast_to(STANDING, (1, len(times_s), 17, 3)).copy()
+    return PeopleForecast(np.array([track]), times_s, bodies, np.ones(1, bool), np.full((1, len(times_s), 17), 0.1))
+
+
+def test_track_memory_grows_a_lost_persons_radius_and_forgets_them() -> None:
+    memory = TrackMemory(memory_s=3.0, growth_mps=0.5, max_extra_m=1.0)
+    grid = np.arange(21) * DT_S
+    memory.update(_lost_forecast(grid, 7), 0.0)
+    later = memory.update(PeopleForecast.empty(1.0 + grid).with_radius(np.zeros((0, 21, 17))), 1.0)
+    assert list(later.track_ids) == [7] and not later.fresh[0]
+    # the base radius (held at the end of the old forecast) plus 0.5 m/s since last seen, capped at 1 m
+    assert np.allclose(later.radius_m[0, :, 0], 0.1 + np.minimum(0.5 * (1.0 + grid), 1.0), atol=1e-6)
+    empty = PeopleForecast.empty(3.5 + grid).with_radius(np.zeros((0, 21, 17)))
+    assert len(memory.update(empty, 3.5).track_ids) == 0  # past memory_s
+    memory.update(_lost_forecast(grid, 8), 0.0)
+    kept = memory.update(empty, 1.0, seen_empty=lambda xy, r: np.zeros(len(xy), bool))
+    assert list(kept.track_ids) == [8]
+    gone = memory.update(empty, 1.1, seen_empty=lambda xy, r: np.ones(len(xy), bool))
+    assert len(gone.track_ids) == 0 and len(memory.update(empty, 1.2).track_ids) == 0
+
+
+def test_controller_keeps_a_lost_person_in_the_plan_only_with_lost_tracks() -> None:
+    class Vanishing(_Scripted):
+        """A person standing beside the robot's line, in the forecast for the first half second only."""
+
+        def forecast(self, observation: Any, info: Any, now_s: float, times_s: np.ndarray) -> PeopleForecast:
+            return super().forecast(observation, info, now_s, times_s) if now_s < 0.5 else PeopleForecast.empty(times_s)
+
+    for lost, expected in ((True, 1), (False, 0)):
+        forecaster = Vanishing(lambda t: (STANDING + np.array([2.0, 1.5, 0.0]))[None])
+        config = PlannerConfig(lost_tracks=lost, track_memory_s=1.5)
+        controller = HumanAwareController(_robot(), forecaster, StaticMap((6.0, 4.0)), DT_S, config)
+        for step in range(30):
+            controller.clock_s = step * DT_S
+            controller.act(_observation(np.array([-4.0, 0.0, 0.0]), np.zeros(2), np.array([4.0, 0.0])))
+        carried = controller.last.forecast
+        assert len(carried.track_ids) == expected
+        if lost:  # 2.9 s after last seen: the growth is capped at 1 m, over the fixed inflation's zero spread
+            assert not carried.fresh[0] and np.allclose(carried.radius_m[0], 1.0)
+
+
+def test_visibility_map_sees_the_field_of_view_but_not_behind_walls_or_people() -> None:
+    wall = StaticMap((6.0, 6.0), box_centres_m=np.array([[2.0, 1.5]]), box_yaws_rad=np.zeros(1),
+                     box_half_extents_m=np.array([[0.1, 0.5]]))  # fmt: skip
+    sensor = SensorConfig(fov_deg=90.0, range_m=5.0, mount={"height_m": 1.0, "forward_m": 0.0})
+    vis = VisibilityMap(wall, sensor, 0.2)
+    vis.observe(np.zeros(2), 0.0, 1.0, np.array([[2.0, -1.0]]), 0.35)
+    seen = vis.last_seen_s >= 1.0
+
+    def at(x: float, y: float) -> bool:
+        return bool(vis.lookup(seen, np.array([x, y])))
+
+    assert at(1.5, 0.0) and at(4.0, 0.0) and at(1.0, 0.8)  # ahead, within range and the 45-degree half view
+    assert not at(-1.0, 0.0) and not at(1.0, 2.0) and not at(5.6, 0.0)  # behind, outside the view, out of range
+    assert not at(3.0, 1.9)  # in the wall's shadow
+    assert at(1.6, -0.8) and not at(3.0, -1.5)  # the person is seen, what is behind them is not
+    assert at(0.0, 0.2)  # the robot's own footprint
+    near = vis.near_unseen(1.0, 0.5, 0.5)
+    assert bool(vis.lookup(near, np.array([2.6, 1.5]))) and not bool(vis.lookup(near, np.array([3.0, 0.0])))
+    assert np.all(vis.seen_empty(np.array([[3.0, 0.0], [3.0, 1.9]]), np.array([0.3, 0.3]), 1.0, np.zeros((0, 2)))
+                  == [True, False])  # fmt: skip
+
+
+def test_speed_is_capped_before_unseen_space_beside_the_path() -> None:
+    # two boxes either side of the robot's line, 0.5 m ahead: what lies behind them is hidden from the sensor
+    boxes = StaticMap((6.0, 4.0), box_centres_m=np.array([[-2.4, -0.7], [-2.4, 0.7]]), box_yaws_rad=np.zeros(2),
+                      box_half_extents_m=np.full((2, 2), 0.3))  # fmt: skip
+    sensor = SensorConfig(fov_deg=360.0, range_m=8.0)  # sees all around, so only the boxes' shadows are unseen
+    speeds = {}
+    for static_map in (boxes, StaticMap((6.0, 4.0))):
+        for visibility in (True, False):
+            config = PlannerConfig(visibility=visibility, unseen_margin_m=0.4)
+            controller = HumanAwareController(
+                _robot(), _Scripted(lambda t: np.zeros((0, 17, 3))), static_map, DT_S, config, sensor
+            )
+            controller.command = np.array([1.0, 0.0])
+            controller.act(_observation(np.array([-2.9, 0.0, 0.0]), np.array([1.0, 0.0]), np.array([4.0, 0.0])))
+            speeds[static_map is boxes, visibility] = float(controller.last.command[0])
+            assert controller.last.unseen_capped == (visibility and static_map is boxes)
+    # at 1 m/s and 1 m/s^2 the robot needs 0.6 m to stop: it brakes in front of the gap, only with visibility
+    assert speeds[True, True] < 1.0 and speeds[True, False] == speeds[False, True] == 1.0
+
+
+class _Ahead:
+    """Predicts every person one metre further along +x than their last frame, with a 0.2 m radius90."""
+
+    def predict(self, history: History, horizon_s: float) -> Any:
+        times = history.now_s[:, None] + np.arange(1, 21) * 0.1
+        last = history.keypoints[:, -1:] + np.array([1.0, 0.0, 0.0], np.float32)
+        forecast = Forecast(np.repeat(last, 20, axis=1), times, np.ones(history.num_people, bool))
+        object.__setattr__(forecast, "radius90", np.full((history.num_people, 20, 17), 0.2, np.float32))
+        return forecast
+
+
+def _standing_observation(noise_m: float) -> dict[str, np.ndarray]:
+    """One person standing at x = 2 seen for 1 s at 10 Hz, with per-axis noise."""
+    observation = _walker_observation(0.0)
+    noise = np.random.default_rng(0).normal(0.0, noise_m, observation["keypoints"].shape).astype(np.float32)
+    observation["keypoints"] = (STANDING + np.array([2.0, 0.0, 0.0], np.float32))[None, None] + noise
+    return observation
+
+
+def test_people_seen_standing_are_held_still_and_walkers_are_not() -> None:
+    times = 5.0 + np.arange(21) * DT_S
+    held = PredictorForecaster(_Ahead(), "ahead").configured(PlannerConfig(hold_still=True))
+    free = PredictorForecaster(_Ahead(), "ahead").configured(PlannerConfig(hold_still=False))
+    standing = held.forecast(_standing_observation(0.03), None, 5.0, times)
+    assert standing.still[0] and np.abs(standing.keypoints[0, :, 0, 0] - 2.0).max() < 0.1
+    assert not free.forecast(_standing_observation(0.03), None, 5.0, times).still[0]
+    walking = held.forecast(_walker_observation(0.0), None, 5.0, times)  # 1 m/s
+    assert not walking.still[0] and walking.keypoints[0, -1, 0, 0] > 5.0
+
+
+def test_the_forecasts_own_spread_inflates_the_bodies() -> None:
+    times = 5.0 + np.arange(21) * DT_S
+    forecast = PredictorForecaster(_Ahead(), "ahead").forecast(_walker_observation(0.0), None, 5.0, times)
+    assert forecast.radius_m.shape == (1, 21, 17) and np.allclose(forecast.radius_m[0, 2:], 0.2)
+
+    class Bare:
+        """A predictor whose forecasts carry no spread (held still)."""
+
+        def predict(self, history: History, horizon_s: float) -> Any:
+            times = history.now_s[:, None] + np.arange(1, 21) * 0.1
+            keypoints = np.repeat(history.keypoints[:, -1:], 20, axis=1)
+            return SimpleNamespace(keypoints=keypoints, timestamps=times, defined=np.ones(history.num_people, bool))
+
+    no_spread = PredictorForecaster(Bare(), "bare").forecast(_walker_observation(0.0), None, 5.0, times)
+    assert no_spread.radius_m is None  # the controller falls back to its fixed inflation
+    walker = (STANDING + np.array([0.0, 1.0, 0.0]))[None]
+    controller = _controller(lambda t: walker)
+    body = np.broadcast_to(walker, (1, controller.steps, 17, 3))
+    xy, _, _ = controller._rollouts(np.zeros(2), 0.0)
+    bare = controller._people_clearance(xy, body, np.zeros((1, controller.steps, 17)))
+    grown = controller._people_clearance(xy, body, np.full((1, controller.steps, 17), 0.2))
+    close = bare < 1.0  # measured bone by bone (farther, by the enclosing circle), so every bone grew by 0.2 m
+    assert close.sum() > 100 and np.allclose((bare - grown)[close], 0.2, atol=1e-6)
+
+
+def test_history_with_the_sensors_per_joint_validity() -> None:
+    observation = _walker_observation(0.0)
+    observation["joint_valid"][0, 4, 13] = 0
+    observation["keypoints"][0, 4, 13] = 0.0
+    history, _ = observation_history(observation, 5.0, fill_joints=False)
+    assert history.valid.shape == (1, 10, 17) and not history.valid[0, 4, 13] and history.valid.sum() == 169
+    assert np.all(history.keypoints[0, 4, 13] == 0.0)
+    filled, _ = observation_history(observation, 5.0)
+    assert filled.valid.shape == (1, 10) and filled.valid.all() and np.all(filled.keypoints[0, 4, 13] != 0.0)

@@ -56,6 +56,8 @@ _PUBLIC: dict[str, str] = {
     "clearance": "uptor_sim.control.geometry",
     "HumanAwareController": "uptor_sim.control.planner",
     "PlannerConfig": "uptor_sim.control.planner",
+    "PLANNER_VARIANTS": "uptor_sim.control.planner",
+    "planner_config": "uptor_sim.control.planner",
     "run_episode": "uptor_sim.bench.closed_loop",
     "prepare_episode": "uptor_sim.bench.closed_loop",
     "NullRecorder": "uptor_sim.bench.closed_loop",

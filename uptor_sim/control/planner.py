@@ -40,15 +40,19 @@ from uptor_sim.control.geometry import (
     disk_interior_distance,
     vertical_segment_distance,
 )
-from uptor_sim.errors import UptorSimError
+from uptor_sim.control.tracks import PeopleForecast, TrackMemory, resample_poses
+from uptor_sim.control.visibility import VisibilityMap
+from uptor_sim.errors import ScenarioError, UptorSimError
 from uptor_sim.forecast.predictor import History, Predictor, interpolate_gaps
 from uptor_sim.sim.humans import bone_radii
 from uptor_sim.skeletons import get_skeleton
 
 if TYPE_CHECKING:
     from uptor_sim.sim.scenario import Arena, RobotConfig, Scenario
+    from uptor_sim.sim.sensor import SensorConfig
 
 __all__ = [
+    "PLANNER_VARIANTS",
     "PREDICTOR_NAMES",
     "CostToGo",
     "Forecaster",
@@ -61,10 +65,12 @@ __all__ = [
     "StaticMap",
     "make_forecaster",
     "observation_history",
+    "planner_config",
     "resample_poses",
+    "root_speed_mps",
 ]
 
-PREDICTOR_NAMES = ("none", "constant_velocity", "uptor", "oracle")
+PREDICTOR_NAMES = ("none", "constant_velocity", "uptor", "oracle", "oracle_privileged")
 NAV17 = get_skeleton("nav17")
 NAV17_EDGES = np.asarray(NAV17.edges, dtype=np.int64)
 NAV17_RADII_M = bone_radii(NAV17).astype(np.float32)
@@ -99,13 +105,53 @@ class PlannerConfig(BaseModel):
     w_static: float = Field(4.0, ge=0, description="squared intrusion into the static margin, integrated")
     w_smooth: float = Field(0.2, ge=0, description="squared change of the command, normalised by the limits")
     w_reverse: float = Field(2.0, ge=0, description="driving backwards, per unit of the reverse speed limit")
-    track_memory_s: float = Field(1.5, ge=0, description="how long a person out of sight keeps their forecast")
+    track_memory_s: float = Field(
+        1.5, ge=0, description="without lost_tracks: how long a person out of sight keeps their forecast"
+    )
+    lost_tracks: bool = Field(True, description="keep people out of sight in the plan, their radius growing")
+    lost_memory_s: float = Field(8.0, ge=0, description="with lost_tracks: longest an unseen person stays planned")
+    lost_growth_mps: float = Field(0.5, ge=0, description="growth of an unseen person's radius per second unseen")
+    lost_max_extra_m: float = Field(1.0, ge=0, description="cap on that growth")
+    visibility: bool = Field(True, description="cap speed so the robot can stop before space it has not seen")
+    visibility_resolution_m: float = Field(0.2, gt=0, description="cell size of the visibility grid")
+    visibility_memory_s: float = Field(1.0, gt=0, description="how long a cell once in view counts as seen")
+    unseen_margin_m: float = Field(0.2, ge=0, description="unseen space this close to the robot's body counts")
+    unseen_min_speed_mps: float = Field(0.3, ge=0, description="the cap never goes below this creeping speed")
+    hold_still: bool = Field(True, description="people whose root barely moved over the history are held still")
+    still_speed_mps: float = Field(0.3, ge=0, description="root speed over still_window_s below which one stands")
+    still_window_s: float = Field(0.6, gt=0, description="history span over which that speed is measured")
+    forecast_spread: bool = Field(True, description="inflate bodies by the forecast's radius90, where it has one")
+    spread_scale: float = Field(1.0, ge=0, description="factor on radius90 before it inflates the bodies")
+    joint_validity: bool = Field(
+        False, description="hand the forecaster the sensor's per-joint validity instead of filling missing joints"
+    )
     grid_resolution_m: float = Field(0.1, gt=0, description="cell size of the static cost-to-go field")
     window_half_width_m: float = Field(3.0, gt=0, description="half width of the field re-solved with people")
     window_resolution_m: float = Field(0.2, gt=0, description="cell size of that window")
     window_forecast_s: tuple[float, ...] = Field((0.0,), description="forecast times whose bodies block it")
     window_inflation_m: float = Field(0.3, ge=0, description="room beyond body and robot that a person blocks")
     window_person_factor: float = Field(3.0, ge=1, description="cost factor of crossing a person's blocked room")
+
+
+PLANNER_VARIANTS: dict[str, dict[str, Any]] = {
+    "sampling": {},  # the full controller: every option of PlannerConfig at its default
+    "sampling-no-memory": {"lost_tracks": False},
+    "sampling-no-visibility": {"visibility": False},
+    "sampling-no-still": {"hold_still": False},
+    "sampling-fixed-spread": {"forecast_spread": False},
+    "sampling-joint-validity": {"joint_validity": True},
+    "sampling-legacy": {  # the controller before these options: every one of them off
+        "lost_tracks": False, "visibility": False, "hold_still": False, "forecast_spread": False,
+        "joint_validity": False,
+    },
+}  # fmt: skip
+
+
+def planner_config(name: str) -> PlannerConfig:
+    """The :class:`PlannerConfig` of a planner name in :data:`PLANNER_VARIANTS`."""
+    if name not in PLANNER_VARIANTS:
+        raise ScenarioError(f"planner: unknown name {name!r}; expected one of {', '.join(PLANNER_VARIANTS)}")
+    return PlannerConfig(**PLANNER_VARIANTS[name])
 
 
 # --- static world ----------------------------------------------------------------------------------
@@ -291,13 +337,16 @@ class LocalCostToGo(CostToGo):
 # --- observations to histories, forecasts to the plan's time grid -----------------------------------------
 
 
-def observation_history(observation: Mapping[str, np.ndarray], now_s: float) -> tuple[History, np.ndarray]:
+def observation_history(
+    observation: Mapping[str, np.ndarray], now_s: float, *, fill_joints: bool = True
+) -> tuple[History, np.ndarray]:
     """The tracked people of an env observation as a world-frame :class:`History`, and their track ids.
 
     Timestamps are ``now_s - ages_s``; slots no frame has reached yet (age 0 before the newest slot) get
-    earlier, invalid times. A frame is valid where the person was detected; joints missing from it are
-    filled from their offset to the pelvis in the nearest frames (interpolated in time), the pelvis itself
-    from its own track, else from the centroid of the visible joints.
+    earlier, invalid times. With ``fill_joints`` a frame is valid where the person was detected and joints
+    missing from it are filled from their offset to the pelvis in the nearest frames (interpolated in
+    time), the pelvis itself from its own track, else from the centroid of the visible joints. Without,
+    ``valid`` is the sensor's own per-joint validity ``[N, T, J]`` and missing joints stay zero.
     """
     ids = np.asarray(observation["track_ids"])
     slots = np.flatnonzero(ids >= 0)
@@ -312,6 +361,8 @@ def observation_history(observation: Mapping[str, np.ndarray], now_s: float) -> 
     times = np.where(filled, now_s - ages_s, first_time - before)
     frame_valid = np.asarray(observation["frame_valid"], dtype=bool)[slots] & filled
     joint_valid &= frame_valid[..., None]
+    if not fill_joints:
+        return History(np.where(joint_valid[..., None], keypoints, 0.0), times, joint_valid, NAV17), ids[slots]
     history = History(_filled_joints(keypoints, joint_valid, frame_valid, times), times, frame_valid, NAV17)
     return history, ids[slots]
 
@@ -338,43 +389,21 @@ def _filled_joints(keypoints: np.ndarray, joint_valid: np.ndarray, frame_valid: 
     return np.where(frame_valid[..., None, None], out, 0.0).astype(np.float32)
 
 
-def resample_poses(times_s: np.ndarray, poses: np.ndarray, query_s: np.ndarray, *, extrapolate: bool) -> np.ndarray:
-    """``poses [N, S, J, 3]`` at increasing ``times_s [N, S]`` sampled at ``query_s [Q]``: ``[N, Q, J, 3]``.
-
-    Linear in time; before the first sample the first pose holds; after the last, the motion of the last two
-    samples continues (``extrapolate``) or the last pose holds.
-    """
-    n, s = times_s.shape
-    if s == 1:
-        return np.broadcast_to(poses, (n, len(query_s), *poses.shape[2:])).copy()
-    index = np.clip((times_s[:, None, :] <= query_s[None, :, None]).sum(axis=2) - 1, 0, s - 2)  # [N, Q]
-    t0 = np.take_along_axis(times_s, index, axis=1)
-    t1 = np.take_along_axis(times_s, index + 1, axis=1)
-    weight = (query_s[None, :] - t0) / np.maximum(t1 - t0, 1e-9)
-    weight = np.maximum(weight, 0.0) if extrapolate else np.clip(weight, 0.0, 1.0)
-    p0 = np.take_along_axis(poses, index[..., None, None], axis=1)
-    p1 = np.take_along_axis(poses, index[..., None, None] + 1, axis=1)
-    return (p0 + (p1 - p0) * weight[..., None, None].astype(poses.dtype)).astype(np.float32)
-
-
-@dataclass(frozen=True, eq=False)
-class PeopleForecast:
-    """Forecast nav17 bodies on the plan's grid: ``keypoints [P, Q, J, 3]`` at ``times_s [Q]`` (controller clock).
-
-    ``fresh [P]`` is False for people carried from memory (out of sight now).
-    """
-
-    track_ids: np.ndarray
-    times_s: np.ndarray
-    keypoints: np.ndarray
-    fresh: np.ndarray
-
-    @classmethod
-    def empty(cls, times_s: np.ndarray) -> PeopleForecast:
-        joints = NAV17.num_joints
-        return cls(
-            np.zeros(0, np.int64), times_s, np.zeros((0, len(times_s), joints, 3), np.float32), np.zeros(0, bool)
-        )
+def root_speed_mps(history: History, window_s: float) -> np.ndarray:
+    """``[N]`` horizontal speed of each person's root: least-squares slope over their valid frames in the last
+    ``window_s`` before their last valid one (inf with fewer than two such frames)."""
+    root = history.skeleton.root
+    seen = history.valid if history.valid.ndim == 2 else history.valid[..., root]
+    times = history.timestamps
+    last_s = np.where(seen, times, -np.inf).max(axis=1, keepdims=True)
+    use = seen & (times >= last_s - window_s)
+    count = use.sum(axis=1)
+    t_mean = np.where(use, times, 0.0).sum(axis=1, keepdims=True) / np.maximum(count, 1)[:, None]
+    dt = np.where(use, times - t_mean, 0.0)
+    xy = history.keypoints[:, :, root, :2].astype(np.float64)
+    xy_mean = (xy * use[..., None]).sum(axis=1, keepdims=True) / np.maximum(count, 1)[:, None, None]
+    slope = ((xy - xy_mean) * dt[..., None]).sum(axis=1) / np.maximum((dt * dt).sum(axis=1), 1e-9)[:, None]
+    return np.where(count >= 2, np.hypot(slope[:, 0], slope[:, 1]), np.inf)
 
 
 class Forecaster(Protocol):
@@ -388,17 +417,39 @@ class Forecaster(Protocol):
 
 
 class PredictorForecaster:
-    """Any :class:`~uptor_sim.forecast.predictor.Predictor` fed from the observation's keypoint histories."""
+    """Any :class:`~uptor_sim.forecast.predictor.Predictor` fed from the observation's keypoint histories.
 
-    def __init__(self, predictor: Predictor, name: str) -> None:
+    ``joint_validity`` hands the predictor the sensor's per-joint validity (else missing joints are filled,
+    see :func:`observation_history`); ``still_speed_mps > 0`` holds people whose root moved slower than that
+    over ``still_window_s`` at their last valid pose. The forecast's ``radius90`` (if the predictor gives
+    one) comes along on the plan's grid.
+    """
+
+    def __init__(
+        self,
+        predictor: Predictor,
+        name: str,
+        *,
+        joint_validity: bool = False,
+        still_speed_mps: float = 0.0,
+        still_window_s: float = 0.6,
+    ) -> None:
         self.predictor, self.name = predictor, name
+        self.joint_validity, self.still_speed_mps, self.still_window_s = joint_validity, still_speed_mps, still_window_s
         protocol = getattr(predictor, "protocol", None)
         self.max_horizon_s = float(protocol.horizon_s) if protocol is not None else math.inf
+
+    def configured(self, config: PlannerConfig) -> PredictorForecaster:
+        """This forecaster (the same predictor) with the history and stillness options of ``config``."""
+        return PredictorForecaster(
+            self.predictor, self.name, joint_validity=config.joint_validity,
+            still_speed_mps=config.still_speed_mps if config.hold_still else 0.0, still_window_s=config.still_window_s,
+        )  # fmt: skip
 
     def forecast(
         self, observation: Mapping[str, np.ndarray], info: Mapping[str, Any] | None, now_s: float, times_s: np.ndarray
     ) -> PeopleForecast:
-        history, track_ids = observation_history(observation, now_s)
+        history, track_ids = observation_history(observation, now_s, fill_joints=not self.joint_validity)
         if history.num_people == 0:
             return PeopleForecast.empty(times_s)
         horizon_s = min(float(times_s[-1] - history.now_s.min()), self.max_horizon_s)
@@ -416,21 +467,42 @@ class PredictorForecaster:
         times = np.concatenate([anchor_t, future_t], axis=1)
         poses = np.concatenate([anchor, np.asarray(prediction.keypoints, dtype=np.float32)], axis=1)
         keypoints = resample_poses(times, poses, times_s, extrapolate=True)
-        return PeopleForecast(track_ids[defined], times_s, keypoints[defined], np.ones(int(defined.sum()), bool))
+        still = root_speed_mps(history, self.still_window_s) < self.still_speed_mps
+        keypoints = np.where(still[:, None, None, None], anchor, keypoints)
+        spread = getattr(prediction, "radius90", None)
+        radius = None
+        if spread is not None:
+            spread = np.asarray(spread, dtype=np.float32)
+            radius = resample_poses(times, np.concatenate([np.zeros_like(spread[:, :1]), spread], axis=1), times_s,
+                                    extrapolate=True)[defined]  # fmt: skip
+        return PeopleForecast(
+            track_ids[defined], times_s, keypoints[defined], np.ones(int(defined.sum()), bool), radius, still[defined]
+        )
 
 
 class OracleForecaster:
-    """The true future of every person the sensor has tracked so far, read from the env's ``info``."""
+    """The true future of the people the observation holds, read from the env's ``info`` (a prediction bound).
 
-    name = "oracle"
+    ``privileged`` gives the true future of every person the sensor has ever tracked instead, in or out of
+    the observation: a bound on perception and prediction together. Either way the spread is zero.
+    """
+
+    def __init__(self, privileged: bool = False) -> None:
+        self.privileged = privileged
+        self.name = "oracle_privileged" if privileged else "oracle"
 
     def forecast(
         self, observation: Mapping[str, np.ndarray], info: Mapping[str, Any] | None, now_s: float, times_s: np.ndarray
     ) -> PeopleForecast:
         if info is None or "people_future" not in info:
-            raise UptorSimError("the oracle forecaster needs the env's info (people_future) at every step")
+            raise UptorSimError(f"the {self.name} forecaster needs the env's info (people_future) at every step")
         ids = np.asarray(info["people_track_ids"])
-        rows = np.flatnonzero((ids >= 0) & np.asarray(info["people_active"], dtype=bool))
+        known = (ids >= 0) & np.asarray(info["people_active"], dtype=bool)
+        if not self.privileged:
+            slots = np.asarray(observation["track_ids"])
+            held = slots[(slots >= 0) & np.asarray(observation["frame_valid"], dtype=bool).any(axis=1)]
+            known &= np.isin(ids, held)
+        rows = np.flatnonzero(known)
         if rows.size == 0:
             return PeopleForecast.empty(times_s)
         sim_now_s = float(info["time_s"])
@@ -440,7 +512,8 @@ class OracleForecaster:
             [np.asarray(info["people_keypoints"])[rows, None], np.asarray(info["people_future"])[rows]], axis=1
         ).astype(np.float32)
         keypoints = resample_poses(times, poses, times_s, extrapolate=False)
-        return PeopleForecast(ids[rows], times_s, keypoints, np.ones(rows.size, bool))
+        zero = np.zeros(keypoints.shape[:3], np.float32)
+        return PeopleForecast(ids[rows], times_s, keypoints, np.ones(rows.size, bool), zero, np.zeros(rows.size, bool))
 
 
 def make_forecaster(spec: str | Path | Predictor) -> Forecaster:
@@ -454,8 +527,8 @@ def make_forecaster(spec: str | Path | Predictor) -> Forecaster:
             )
         return PredictorForecaster(spec, type(spec).__name__)
     name = str(spec)
-    if name == "oracle":
-        return OracleForecaster()
+    if name in ("oracle", "oracle_privileged"):
+        return OracleForecaster(privileged=name == "oracle_privileged")
     if name in ("none", "zero_velocity"):
         return PredictorForecaster(ZeroVelocityPredictor(), name)
     if name == "constant_velocity":
@@ -482,6 +555,7 @@ class PlanStep:
     feasible: bool  # some candidate kept the hard margin
     compute_s: float  # the whole step: forecast, rollouts, costs
     predict_s: float  # the forecast alone
+    unseen_capped: bool = False  # the unseen-space speed cap ruled out a cheaper feasible candidate
 
 
 class HumanAwareController:
@@ -489,7 +563,8 @@ class HumanAwareController:
 
     ``robot`` holds the speed and acceleration limits (a :class:`~uptor_sim.sim.scenario.RobotConfig`);
     the controller replays the env's command limiter on its own commands, so its rollouts start from the
-    command the robot is really executing.
+    command the robot is really executing. ``sensor`` (its field of view, range and mount) feeds the
+    visibility map; without it the unseen-space speed cap is off.
     """
 
     def __init__(
@@ -499,9 +574,22 @@ class HumanAwareController:
         static_map: StaticMap,
         control_dt_s: float,
         config: PlannerConfig | None = None,
+        sensor: SensorConfig | None = None,
     ) -> None:
+        self.config = cfg = config or PlannerConfig()
+        if isinstance(forecaster, PredictorForecaster):
+            forecaster = forecaster.configured(cfg)
         self.robot, self.forecaster, self.static_map = robot, forecaster, static_map
-        self.config = config or PlannerConfig()
+        self._tracks = (
+            TrackMemory(cfg.lost_memory_s, cfg.lost_growth_mps, cfg.lost_max_extra_m)
+            if cfg.lost_tracks
+            else TrackMemory(cfg.track_memory_s, 0.0, 0.0)
+        )
+        self.visibility = (
+            VisibilityMap(static_map, sensor, cfg.visibility_resolution_m)
+            if cfg.visibility and sensor is not None
+            else None
+        )
         self.dt_s = float(control_dt_s)
         self.steps = max(1, round(self.config.horizon_s / self.dt_s))
         self.candidates = self._candidates()
@@ -515,9 +603,10 @@ class HumanAwareController:
     def from_scenario(
         cls, scenario: Scenario, predictor: str | Path | Predictor | Forecaster, config: PlannerConfig | None = None
     ) -> HumanAwareController:
-        """A controller for ``scenario`` (its robot limits, static map and control rate)."""
+        """A controller for ``scenario`` (its robot limits, static map, control rate and sensor)."""
         forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
-        return cls(scenario.robot, forecaster, StaticMap.from_arena(scenario.arena), scenario.control_dt_s, config)
+        static_map = StaticMap.from_arena(scenario.arena)
+        return cls(scenario.robot, forecaster, static_map, scenario.control_dt_s, config, scenario.sensor)
 
     def _candidates(self) -> np.ndarray:
         """``[C, 3]`` (target v, target omega, step after which omega's target returns to 0).
@@ -539,10 +628,12 @@ class HumanAwareController:
         return np.concatenate(families)
 
     def reset(self) -> None:
-        """Forget the episode: the clock, the executed command and the people out of sight."""
+        """Forget the episode: the clock, the executed command, the people out of sight and what was seen."""
         self.clock_s = 0.0
         self.command = np.zeros(2)
-        self._memory: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
+        self._tracks.reset()
+        if self.visibility is not None:
+            self.visibility.reset()
         self.last: PlanStep | None = None
 
     # --- one step ---------------------------------------------------------------------------------------
@@ -555,12 +646,14 @@ class HumanAwareController:
         gx, gy = (float(v) for v in observation["goal"])
         goal = np.array([x + c * gx - s * gy, y + s * gx + c * gy])
         times_s = self.clock_s + self._offsets_s
-        forecast = self._with_memory(self.forecaster.forecast(observation, info, self.clock_s, times_s), times_s)
+        forecast, fixed = self._forecast(observation, info, np.array([x, y]), yaw, times_s)
         predict_s = time.perf_counter() - start
         ctg = self._field(goal, np.array([x, y]), forecast.keypoints)
 
         xy, heading, commands = self._rollouts(np.array([x, y]), yaw)
-        people = self._people_clearance(xy, forecast.keypoints[:, 1:]) - self._inflation_m[:, None]  # [C, T, P]
+        people = self._people_clearance(xy, forecast.keypoints[:, 1:], forecast.radius_m[:, 1:])  # [C, T, P]
+        if fixed:
+            people = people - self._inflation_m[:, None]
         static = self.static_map.distance(xy, self.config.robot_radius_m)  # [C, T]
         cost = self._cost(np.array([x, y]), xy, heading, people, static, ctg)
         nearest = people.min(axis=2, initial=np.inf)
@@ -568,8 +661,11 @@ class HumanAwareController:
         violation = np.maximum(cfg.hard_margin_m - nearest, 0.0).sum(axis=1)
         violation += np.maximum(cfg.static_hard_margin_m - static, 0.0).sum(axis=1)
         feasible = violation == 0.0
-        score = np.where(feasible, cost, np.inf) if feasible.any() else violation + 1e-6 * (cost - cost.min())
+        overrun = np.where(feasible, self._unseen_overrun(np.array([x, y]), yaw, xy, commands), np.inf)
+        chosen = feasible & (overrun <= overrun.min(initial=np.inf))  # stop before unseen space, or brake hardest
+        score = np.where(chosen, cost, np.inf) if feasible.any() else violation + 1e-6 * (cost - cost.min())
         best = int(np.argmin(score))
+        capped = bool(feasible.any() and np.argmin(np.where(feasible, cost, np.inf)) != best)
 
         target = self.candidates[best, :2]
         self.command = commands[best, 0]
@@ -577,9 +673,65 @@ class HumanAwareController:
         self.clock_s += self.dt_s
         self.last = PlanStep(
             target.copy(), action, xy[best], forecast, float(nearest[best].min(initial=np.inf)),
-            bool(feasible.any()), time.perf_counter() - start, predict_s,
+            bool(feasible.any()), time.perf_counter() - start, predict_s, capped,
         )  # fmt: skip
         return action
+
+    def _forecast(
+        self,
+        observation: Mapping[str, np.ndarray],
+        info: Mapping[str, Any] | None,
+        robot_xy: np.ndarray,
+        yaw: float,
+        times_s: np.ndarray,
+    ) -> tuple[PeopleForecast, bool]:
+        """The forecast people plus those out of sight, every radius given; and whether the fixed inflation
+        applies (the forecast has no spread of its own, or ``forecast_spread`` is off).
+
+        The visibility map is updated here (the people seen now hide what is behind them), and the track
+        memory forgets lost people whose place the sensor sees empty.
+        """
+        cfg = self.config
+        forecast = self.forecaster.forecast(observation, info, self.clock_s, times_s)
+        fixed = not cfg.forecast_spread or forecast.radius_m is None
+        shape = forecast.keypoints.shape[:3]
+        spread = np.zeros(shape, np.float32) if fixed else np.asarray(forecast.radius_m, np.float32) * cfg.spread_scale
+        forecast = forecast.with_radius(spread)
+        seen_empty = None
+        if self.visibility is not None:
+            people_xy = forecast.keypoints[forecast.fresh, 0, NAV17.root, :2]
+            self.visibility.observe(robot_xy, yaw, self.clock_s, people_xy, cfg.robot_radius_m)
+            if cfg.lost_tracks:
+
+                def seen_empty(xy: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+                    return self.visibility.seen_empty(xy, radius_m, self.clock_s, people_xy)
+
+        return self._tracks.update(forecast, self.clock_s, seen_empty), fixed
+
+    def _unseen_overrun(self, robot_xy: np.ndarray, yaw: float, xy: np.ndarray, commands: np.ndarray) -> np.ndarray:
+        """``[C]`` how far (m) each candidate's next speed would carry the robot into unseen space near its
+        rollout before it could stop (0 for those that stop in time).
+
+        Along each rollout, the first step where the robot's body plus ``unseen_margin_m`` would overlap
+        open space ahead of the robot (now) that was not in view for ``visibility_memory_s`` bounds the
+        distance it may need to stop: one control step at the next speed plus braking at the acceleration
+        limit. Unseen space behind the robot does not count; speeds up to ``unseen_min_speed_mps`` always
+        pass, so the robot creeps past what it cannot see rather than freezing.
+        """
+        count = len(xy)
+        if self.visibility is None:
+            return np.zeros(count)
+        cfg, vis = self.config, self.visibility
+        reach_m = cfg.robot_radius_m + cfg.unseen_margin_m
+        near = vis.near_unseen(self.clock_s, cfg.visibility_memory_s, reach_m, ahead_of=(robot_xy, yaw))
+        unseen = np.concatenate([np.full((count, 1), bool(vis.lookup(near, robot_xy))), vis.lookup(near, xy)], axis=1)
+        travelled = np.cumsum(np.abs(commands[..., 0]), axis=1) * self.dt_s  # [C, T] path length to each step
+        travelled = np.concatenate([np.zeros((count, 1)), travelled], axis=1)
+        first = np.argmax(unseen, axis=1)
+        free_m = np.where(unseen.any(axis=1), travelled[np.arange(count), first], np.inf)
+        speed = np.abs(commands[:, 0, 0])
+        stop_m = speed * self.dt_s + speed**2 / (2.0 * self.robot.max_linear_accel_mps2)
+        return np.where(speed <= cfg.unseen_min_speed_mps + 1e-9, 0.0, np.maximum(stop_m - free_m, 0.0))
 
     def _field(self, goal_xy: np.ndarray, robot_xy: np.ndarray, bodies: np.ndarray) -> CostToGo:
         """The cost-to-go field to ``goal_xy`` (rebuilt when the goal moves), re-solved around the robot with
@@ -599,26 +751,6 @@ class HumanAwareController:
             robot_xy, cfg.window_half_width_m, cfg.window_resolution_m, centre[near], radii[near],
             cfg.window_person_factor,
         )  # fmt: skip
-
-    def _with_memory(self, forecast: PeopleForecast, times_s: np.ndarray) -> PeopleForecast:
-        """Add the people out of sight for at most ``track_memory_s``, on their last forecast; remember the rest."""
-        now = self.clock_s
-        for track, poses in zip(forecast.track_ids.tolist(), forecast.keypoints, strict=True):
-            self._memory[track] = (forecast.times_s, poses, now)
-        seen = set(forecast.track_ids.tolist())
-        self._memory = {k: v for k, v in self._memory.items() if now - v[2] <= self.config.track_memory_s}
-        carried = [k for k in self._memory if k not in seen]
-        if not carried:
-            return forecast
-        old_t = np.stack([self._memory[k][0] for k in carried])
-        old_poses = np.stack([self._memory[k][1] for k in carried])
-        held = resample_poses(old_t, old_poses, times_s, extrapolate=False)
-        return PeopleForecast(
-            np.concatenate([forecast.track_ids, np.array(carried, dtype=np.int64)]),
-            times_s,
-            np.concatenate([forecast.keypoints, held]),
-            np.concatenate([forecast.fresh, np.zeros(len(carried), bool)]),
-        )
 
     def _rollouts(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions ``[C, T, 2]``, headings ``[C, T]`` and executed commands ``[C, T, 2]`` of every candidate.
@@ -640,8 +772,9 @@ class HumanAwareController:
         steps = np.stack([v * np.cos(mid), v * np.sin(mid)], axis=-1) * dt
         return xy + np.cumsum(steps, axis=1), heading, np.stack([v, w], axis=-1)
 
-    def _people_clearance(self, xy: np.ndarray, bodies: np.ndarray) -> np.ndarray:
-        """``[C, T, P]`` clearance from each rollout step to each forecast body (``bodies [P, T, J, 3]``).
+    def _people_clearance(self, xy: np.ndarray, bodies: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+        """``[C, T, P]`` clearance from each rollout step to each forecast body (``bodies [P, T, J, 3]``), its
+        bones inflated by the larger ``radius_m [P, T, J]`` of their two joints.
 
         A bound from each body's enclosing circle stands in where it exceeds ``influence_m``; elsewhere the
         robot's capsule is measured against every bone capsule.
@@ -652,7 +785,9 @@ class HumanAwareController:
             return np.full((count, steps, 0), np.inf)
         planar = bodies[..., :2].transpose(1, 0, 2, 3)  # [T, P, J, 2]
         centre = planar.mean(axis=2)
+        grown = np.maximum(radius_m[..., NAV17_EDGES[:, 0]], radius_m[..., NAV17_EDGES[:, 1]]).transpose(1, 0, 2)
         extent = np.hypot(*np.moveaxis(planar - centre[:, :, None], -1, 0)).max(axis=2) + NAV17_RADII_M.max()
+        extent = extent + grown.max(axis=2)  # [T, P]
         offset = xy[:, :, None, :] - centre[None]
         bound = np.hypot(offset[..., 0], offset[..., 1]) - extent[None] - cfg.robot_radius_m  # [C, T, P]
         near = np.nonzero(bound < cfg.influence_m)
@@ -662,7 +797,7 @@ class HumanAwareController:
         axis = vertical_segment_distance(
             xy[near[0], near[1]][:, None, :], cfg.robot_height_range_m, segments[..., 0, :], segments[..., 1, :]
         )
-        bound[near] = (axis - NAV17_RADII_M).min(axis=1) - cfg.robot_radius_m
+        bound[near] = (axis - NAV17_RADII_M - grown[near[1], near[2]]).min(axis=1) - cfg.robot_radius_m
         return bound
 
     def _cost(
