@@ -8,6 +8,9 @@ description: >
   distance over path length 0.99 or more), so the clip's path stays within a few decimetres of the
   track over the robot's crossing. People wait at their track's first point until their start time.
   Coordinates are the scene's shifted by (-0.55, +3.0) m so that the crossing line is y = 0.
+  Deliberate blind-spot encounters: pedestrians 364 and 365 reach the robot's straight line from its
+  side, where the forward-facing default sensor sees them less than a stopping distance before contact
+  (the full-view and ring-360 sensor tracks do see them); the others are seen in time.
 arena:
   size_m: [10.0, 16.0]
   walls: true

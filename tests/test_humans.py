@@ -98,14 +98,33 @@ def test_vanish_is_absent_before_and_after_the_clip() -> None:
     assert [person.active_at(t) for t in (0.5, 1.0, 2.0, 3.0, 3.5)] == [False, True, True, True, False]
 
 
-def test_loop_continues_the_path_without_jumping_back() -> None:
-    person = ReplayedPerson(walker(duration_s=2.0), place(0.0, 0.0, 0.5), on_end="loop")
-    times = np.arange(0.0, 7.0, 0.01)
+def test_loop_walks_in_before_and_on_after_the_clip_without_jumping() -> None:
+    person = ReplayedPerson(walker(duration_s=3.0), place(0.0, 0.0, 0.5), on_end="loop", time_offset_s=2.0)
+    times = np.arange(-3.0, 9.0, 0.01)
     roots = np.stack([person.joints_at(t)[0, :2] for t in times])
     steps = np.linalg.norm(np.diff(roots, axis=0), axis=1)
-    np.testing.assert_allclose(steps, 1.2 * 0.01, atol=1e-4)  # constant speed across every loop seam
-    assert math.atan2(roots[-1, 1], roots[-1, 0]) == pytest.approx(0.5, abs=1e-3)
-    assert np.linalg.norm(roots[-1]) == pytest.approx(1.2 * 6.99, abs=1e-3)
+    np.testing.assert_allclose(steps, 1.2 * 0.01, atol=1e-4)  # constant speed before, through and after the clip
+    headings = np.arctan2(*np.diff(roots, axis=0).T[::-1])
+    np.testing.assert_allclose(headings, 0.5, atol=1e-3)  # in along the clip's first heading, on along its last
+    np.testing.assert_allclose(person.joints_at(2.0)[0, :2], [0.0, 0.0], atol=1e-4)  # where the clip starts
+
+
+@pytest.mark.data
+@pytest.mark.usefixtures("data_root")
+@pytest.mark.parametrize("clip", ["cmu:08_01", "bandai:dataset-2_walk-turn-left_normal_006"])
+def test_loop_seams_of_real_walks_are_as_smooth_as_the_walk(clip: str) -> None:
+    person = ReplayedPerson(load_clip_ref(clip), place(0.0, 0.0, 0.0), on_end="loop")
+    dt_s = 0.01
+    times = np.arange(-4.0, person.duration_s + 4.0, dt_s)
+    joints = People([person])._tracks.sample(times)[0][0]  # [T, J, 3]
+    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).max(axis=-1) / dt_s  # fastest joint per step
+    during = (times[1:] > 0.5) & (times[1:] < person.duration_s - 0.5)
+    assert speed.max() < 1.3 * speed[during].max()  # no seam moves a joint faster than the walk itself does
+    root = joints[:, person.skeleton.root, :2]
+    root_speed = np.linalg.norm(np.diff(root, axis=0), axis=-1) / dt_s
+    assert root_speed.min() > 0.3  # walking all along: never standing before or after the clip
+    start, end = person.cycles[0], person.cycles[1]
+    assert 0 < start.end < end.start < len(person.track) - 1  # the stride cycles are cut from the clip's ends
 
 
 def test_speed_scale_plays_faster() -> None:

@@ -36,6 +36,7 @@ from uptor_sim.control.planner import (
     PlanStep,
     StaticMap,
     make_forecaster,
+    planner_config,
 )
 from uptor_sim.errors import ScenarioError
 from uptor_sim.forecast.metrics import step_errors
@@ -418,7 +419,8 @@ def run_episode(
 
     ``sensor``, ``drop_rate``, ``jitter`` and ``time_limit_s`` prepare the scenario as
     :func:`prepare_episode` does; the env is reset with ``seed``. ``planner`` names the controller variant
-    (``config`` replaces its settings). ``recorder`` receives the episode's scenario, every control step
+    (:data:`~uptor_sim.control.planner.PLANNER_VARIANTS`, resolved by ``planner_config``; ``config``
+    replaces its settings). ``recorder`` receives the episode's scenario, every control step
     (observation, info and the controller's decision) and the result; the default records nothing.
     """
     import time
@@ -426,7 +428,7 @@ def run_episode(
     start = time.perf_counter()
     recorder = recorder or NullRecorder()
     episode = prepare_episode(scenario, seed, drop_rate, sensor=sensor, jitter=jitter, time_limit_s=time_limit_s)
-    config = config or PlannerConfig()
+    config = config or planner_config(planner)
     forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
     controller = HumanAwareController.from_scenario(episode, forecaster, config)
     env = make_env(episode, config.horizon_s)

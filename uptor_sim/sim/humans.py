@@ -9,8 +9,12 @@ positions into one capsule pose per bone for the scene's mocap bodies.
 
 Clip time ``u`` of a person at sim time ``t`` is ``(t - time_offset_s) * speed_scale``. Before
 ``u = 0`` and after the clip's end the person holds the first or last frame (``hold``), is absent
-(``vanish``), or, after the end, starts the clip again re-placed at the end pose of the previous
-loop (``loop``), so a looping walker keeps walking instead of jumping back.
+(``vanish``), or walks (``loop``): a walking clip is cut to its cruising stretch, and before it the
+person repeats its first stride cycle, after it its last one (each ending on the frame whose pose
+best matches the cycle's start), every repetition re-placed where the previous one ended and the
+pose difference left at the seam blended out over ``SEAM_BLEND_S`` with bone lengths kept. A
+looping walker has always been walking, walks in along the clip's first heading, turns where the
+clip turns, and walks on along its last heading: nobody freezes or jumps back.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol
 
 import numpy as np
 
@@ -49,6 +53,12 @@ HEADING_MAX_WINDOW_S = 2.0  # ... stretched up to this long ...
 HEADING_DISTANCE_M = 0.5  # ... until the root has moved this far
 MIN_HEADING_DISPLACEMENT_M = 0.1  # below this the person barely moves: fall back to body facing
 MIN_BONE_LENGTH_M = 1e-3  # shorter bones (coincident joints) become spheres
+SEAM_BLEND_S = 0.4  # a loop's seam: the pose difference left at the cut fades out over this long
+LOOP_SEARCH_S = 1.2  # the loop's end is the best pose match to its start among the last this-many seconds
+LOOP_MIN_S = 1.0  # a loop is at least this long
+LOCOMOTION_SPEED_MPS = 0.3  # clips whose median root speed is below this are not walks: the loop keeps their start
+CRUISE_FRACTION = 0.7  # a walk's steady stretch is where its smoothed root speed is at least this share of the median
+SPEED_SMOOTHING_S = 0.5  # window of the moving average of the root speed
 
 # Capsule radius of each nav17 bone, keyed by the bone's child joint.
 NAV17_BONE_RADII_M: dict[str, float] = {
@@ -178,6 +188,84 @@ def _facing(clip: MotionClip) -> np.ndarray:
         return np.zeros(clip.num_frames)
 
 
+def _root_speed(joints: np.ndarray, root: int, rate_hz: float) -> np.ndarray:
+    """``[T]`` horizontal root speed (m/s), a centred moving average over ``SPEED_SMOOTHING_S``."""
+    steps = np.hypot(*np.diff(joints[:, root, :2].astype(np.float64), axis=0).T) * rate_hz
+    speed = np.concatenate([steps[:1], steps]) if len(steps) else np.zeros(len(joints))
+    width = max(1, round(SPEED_SMOOTHING_S * rate_hz))
+    return np.convolve(
+        np.pad(speed, (width // 2, width - 1 - width // 2), mode="edge"), np.ones(width) / width, "valid"
+    )
+
+
+def _local_poses(joints: np.ndarray, root: int, facing: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """``[F, J, 3]`` poses of ``frames`` relative to the root's ground point and turned to face +x."""
+    local = joints[frames].astype(np.float64) - joints[frames, root][:, None] * np.array([1.0, 1.0, 0.0])
+    c, s = np.cos(-facing[frames])[:, None], np.sin(-facing[frames])[:, None]
+    local[..., 0], local[..., 1] = c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1]
+    return local
+
+
+def _cruising_stretch(joints: np.ndarray, root: int, rate_hz: float) -> tuple[int, int]:
+    """``(first, last)`` frames of a walk's cruising stretch (smoothed root speed at least ``CRUISE_FRACTION``
+    of its median); the whole clip when it is no walk (median speed under ``LOCOMOTION_SPEED_MPS``)."""
+    speed = _root_speed(joints, root, rate_hz)
+    median = float(np.median(speed))
+    cruising = speed >= CRUISE_FRACTION * median
+    if median < LOCOMOTION_SPEED_MPS or not cruising.any():
+        return 0, len(joints) - 1
+    return int(np.argmax(cruising)), int(len(joints) - 1 - np.argmax(cruising[::-1]))
+
+
+def _cycle_end(joints: np.ndarray, root: int, facing: np.ndarray, rate_hz: float, cut: int, sign: int) -> int:
+    """The frame ``LOOP_MIN_S`` to ``LOOP_MIN_S + LOOP_SEARCH_S`` after (``sign`` +1) or before (-1) ``cut``
+    whose pose best matches the pose at ``cut``: the other end of a stride cycle to repeat."""
+    last = len(joints) - 1
+    offsets = np.arange(round(LOOP_MIN_S * rate_hz), round((LOOP_MIN_S + LOOP_SEARCH_S) * rate_hz) + 1)
+    candidates = np.unique(np.clip(cut + sign * offsets, 0, last))
+    candidates = candidates[candidates != cut]
+    if candidates.size == 0:
+        return last if sign > 0 else 0
+    poses = _local_poses(joints, root, facing, np.concatenate([[cut], candidates]))
+    mismatch = np.linalg.norm(poses[1:] - poses[0], axis=-1).mean(axis=-1)
+    return int(candidates[np.argmin(mismatch)])
+
+
+def _loop_power(points: np.ndarray, yaw_rad: float, shift: complex, times: float) -> np.ndarray:
+    """``[..., 3]`` points moved by the planar loop step ``q -> e^{i yaw} q + shift`` applied ``times`` times."""
+    turn = complex(math.cos(yaw_rad * times), math.sin(yaw_rad * times))
+    one_minus_z = 1.0 - complex(math.cos(yaw_rad), math.sin(yaw_rad))
+    offset = shift * times if abs(one_minus_z) < 1e-9 else shift * (1.0 - turn) / one_minus_z
+    planar = (points[..., 0] + 1j * points[..., 1]) * turn + offset
+    out = points.copy()
+    out[..., 0], out[..., 1] = planar.real, planar.imag
+    return out
+
+
+class _Cycle(NamedTuple):
+    """A stride cycle a looping person repeats: frames ``start..end`` of the placed track and its loop step.
+
+    The step is the planar motion ``q -> e^{i yaw} q + shift`` that takes the cycle's start root to its end
+    root (a translation: ``yaw`` 0); ``seam_m [J, 3]`` is the pose difference left where one repetition
+    meets the next, in the later repetition's own frame (added there with a fading weight).
+    """
+
+    start: int
+    end: int
+    yaw_rad: float
+    shift: complex
+    seam_m: np.ndarray
+
+    @classmethod
+    def of(cls, track: np.ndarray, root: int, start: int, end: int, looping: bool) -> _Cycle:
+        """The cycle ``start..end`` of ``track [T, J, 3]``; a pure translation (a walker keeps their heading)."""
+        if not looping:
+            return cls(start, end, 0.0, 0j, np.zeros(track.shape[1:], dtype=np.float32))
+        shift = complex(*track[end, root, :2]) - complex(*track[start, root, :2])
+        seam = track[end] - _loop_power(track[start], 0.0, shift, 1)
+        return cls(start, end, 0.0, shift, seam.astype(np.float32))
+
+
 # --- one person -------------------------------------------------------------------------------------
 
 
@@ -215,28 +303,33 @@ class ReplayedPerson:
         self.time_offset_s = float(time_offset_s)
         self.speed_scale = float(speed_scale)
         self.rate_hz = source.rate_hz if source.num_frames > 1 else 1.0
-        self.duration_s = source.duration_s
         self.bones = np.asarray(self.skeleton.edges, dtype=np.int64).reshape(-1, 2)
         self.radii_m = bone_radii(self.skeleton)
         lengths = np.median(source.bone_lengths(), axis=0)
         self.half_lengths_m = np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
         root = self.skeleton.root
-        facing = _facing(source)
-        anchor = round(min(max(0.0, -self.time_offset_s * self.speed_scale), self.duration_s) * self.rate_hz)
-        yaw = placement.heading_rad - _travel_heading(source.joints, root, facing, anchor, self.rate_hz, 1)
-        pivot = source.joints[anchor, root, :2].astype(np.float64)
-        track = _yaw_about(source.joints.astype(np.float64), yaw, pivot, np.asarray([placement.x, placement.y]))
+        joints, facing = source.joints, _facing(source)
+        looping = on_end == "loop" and source.num_frames > 1
+        if looping:
+            first, final = _cruising_stretch(joints, root, self.rate_hz)
+            joints, facing = joints[first : final + 1], facing[first : final + 1]
+        last = len(joints) - 1
+        self.duration_s = last / self.rate_hz
+        anchor = round(min(max(0.0, -self.time_offset_s * self.speed_scale) * self.rate_hz, last))
+        yaw = placement.heading_rad - _travel_heading(joints, root, facing, anchor, self.rate_hz, 1)
+        pivot = joints[anchor, root, :2].astype(np.float64)
+        track = _yaw_about(joints.astype(np.float64), yaw, pivot, np.asarray([placement.x, placement.y]))
         if len(self.bones):
             low = np.minimum(track[:, self.bones[:, 0], 2], track[:, self.bones[:, 1], 2]) - self.radii_m
             track[..., 2] -= low.min()
         self.track = track.astype(np.float32)
-        # the loop step: the planar rigid motion q -> e^{i yaw} q + shift taking the start pose to the end pose
-        last = self.track.shape[0] - 1
-        self.loop_yaw_rad = _travel_heading(track, root, facing + yaw, last, self.rate_hz, -1) - _travel_heading(
-            track, root, facing + yaw, 0, self.rate_hz, 1
-        )
-        start, end = complex(*track[0, root, :2]), complex(*track[last, root, :2])
-        self.loop_shift = end - complex(math.cos(self.loop_yaw_rad), math.sin(self.loop_yaw_rad)) * start
+        # the stride cycles repeated before the clip (frames 0..walk_in_end) and after it (walk_on_start..last)
+        facing = facing + yaw
+        cycles = (
+            (0, _cycle_end(track, root, facing, self.rate_hz, 0, 1)),
+            (_cycle_end(track, root, facing, self.rate_hz, last, -1), last),
+        ) if looping else ((0, last), (0, last))  # fmt: skip
+        self.cycles = tuple(_Cycle.of(track, root, a, b, looping) for a, b in cycles)
         self._alone = _Tracks([self])
 
     def root_path_xy(self) -> np.ndarray:
@@ -291,18 +384,37 @@ class _Tracks:
         self.gain = rate * scale
         self.bias = -_column([p.time_offset_s for p in persons]) * self.gain
         self.last = _column([len(p.track) - 1 for p in persons])  # the clip's end, in frames
-        self.period = np.maximum(self.last, 1e-9)
-        self.loops = _column([p.on_end == "loop" and len(p.track) > 1 for p in persons])
+        self.loops = _column([p.on_end == "loop" and len(p.track) > 1 for p in persons], bool)
+        self.any_loop = bool(self.loops.any())
         self.vanish = _column([p.on_end == "vanish" for p in persons], bool)
         self.any_vanish = bool(self.vanish.any())
-        self.any_loop = bool(self.loops.any())
-        # the loop step q -> z q + b (complex q = x + iy), applied k times: z^k q + b (1 - z^k) / (1 - z), or q + k b
-        self.loop_yaw = _column([p.loop_yaw_rad for p in persons])
-        self.loop_shift = _column([p.loop_shift for p in persons], np.complex128)
-        one_minus_z = -np.expm1(1j * self.loop_yaw)
-        straight = np.abs(one_minus_z) < 1e-9
-        self.loop_ratio = np.where(straight, 0.0, self.loop_shift / np.where(straight, 1.0, one_minus_z))
-        self.straight_shift = np.where(straight, self.loop_shift, 0.0)
+        # per stride cycle (0 walks in before the clip, 1 walks on after it): frames, loop steps q -> z q + b
+        # (complex q = x + iy) applied k times as z^k q + b (1 - z^k) / (1 - z), or q + k b, and seams
+        self.cycle_start = [_column([p.cycles[c].start for p in persons]) for c in (0, 1)]
+        self.cycle_period = [
+            np.maximum(_column([p.cycles[c].end - p.cycles[c].start for p in persons]), 1e-9) for c in (0, 1)
+        ]
+        self.cycle_yaw = [_column([p.cycles[c].yaw_rad for p in persons]) for c in (0, 1)]
+        self.cycle_ratio, self.cycle_straight = [], []
+        for c in (0, 1):
+            shift = _column([p.cycles[c].shift for p in persons], np.complex128)
+            one_minus_z = -np.expm1(1j * self.cycle_yaw[c])
+            straight = np.abs(one_minus_z) < 1e-9
+            self.cycle_ratio.append(np.where(straight, 0.0, shift / np.where(straight, 1.0, one_minus_z)))
+            self.cycle_straight.append(np.where(straight, shift, 0.0))
+        seams = np.zeros((2, count, self.num_joints, 3), dtype=np.float32)
+        for i, person in enumerate(persons):
+            for c in (0, 1):
+                seams[c, i, : person.skeleton.num_joints] = person.cycles[c].seam_m
+        self.seams = seams[:, :, None]  # [2, P, 1, J, 3]
+        self.seam_frames = np.maximum(_column([SEAM_BLEND_S * p.rate_hz * p.speed_scale for p in persons]), 1e-9)
+        # every person's bones in tree order (parents first), padded with root-to-root: a seam keeps bone lengths
+        bones = max((len(p.bones) for p in persons), default=0)
+        tree = np.zeros((bones, count, 2), dtype=np.int64)
+        for i, person in enumerate(persons):
+            tree[:, i] = person.skeleton.root
+            tree[: len(person.bones), i] = person.bones
+        self.tree = tree
 
     def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(joints [P, N, J, 3], active [P, N])`` at sim times ``times_s [N]``."""
@@ -316,33 +428,77 @@ class _Tracks:
     def _interpolate(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joints and presence at fractional clip frames ``frame [P, N]`` (consumed in place)."""
         present = ~(self.vanish & ((frame < 0.0) | (frame > self.last))) if self.any_vanish else None
-        loop = None
-        if self.any_loop:
-            loop = np.floor(frame / self.period)
-            np.maximum(loop, 0.0, out=loop)
-            loop *= self.loops
-            frame -= loop * self.last
+        walk = self._cycles(frame) if self.any_loop else None
+        if walk is not None:
+            frame = walk[0]
         np.maximum(frame, 0.0, out=frame)
         np.minimum(frame, self.last, out=frame)
         lo = frame.astype(np.int64)
-        frame -= lo
+        fraction = frame - lo
         pair = self.pairs[lo + self.base]
         before = pair[..., 0, :]
         joints = pair[..., 1, :] - before
-        joints *= frame.astype(np.float32)[..., None]
+        joints *= fraction.astype(np.float32)[..., None]
         joints += before
         joints = joints.reshape(*frame.shape, self.num_joints, 3)
-        if loop is not None and loop.any():
-            self._loop(joints, loop)
+        if walk is not None:
+            joints = self._walk(joints, *walk[1:])
         return joints, np.ones(frame.shape, dtype=bool) if present is None else present
 
-    def _loop(self, joints: np.ndarray, loop: np.ndarray) -> None:
-        """Move ``joints [P, N, J, 3]`` in place by the loop step applied ``loop [P, N]`` times."""
-        turn = np.exp(1j * self.loop_yaw * loop)
-        shift = self.loop_ratio * (1.0 - turn) + self.straight_shift * loop
-        planar = joints[..., :2].view(np.complex64)[..., 0]  # x + iy of every joint, a view into joints
-        planar *= turn.astype(np.complex64)[..., None]
-        planar += shift.astype(np.complex64)[..., None]
+    def _cycles(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Where looping people are outside their clip: ``(frame, repetitions, after, fade)`` ``[P, N]``.
+
+        Before the clip a person is in repetition ``k < 0`` of the walk-in cycle, after it in ``k > 0`` of the
+        walk-on cycle (``after``); ``frame`` becomes the frame within the cycle, and ``fade`` the weight of
+        the seam offset at the start of every repetition (the clip itself counts as the walk-in's ``k = 0``).
+        """
+        after = self.loops & (frame > self.last)
+        inside = self.loops & ~after
+        k_in = np.floor(frame / self.cycle_period[0])
+        past_m = frame - self.last
+        k_on = np.floor(past_m / self.cycle_period[1]) + 1.0
+        count = np.where(inside & (frame < 0.0), k_in, np.where(after, k_on, 0.0))
+        frame = np.where(
+            inside & (frame < 0.0),
+            self.cycle_start[0] + frame - k_in * self.cycle_period[0],
+            np.where(after, self.cycle_start[1] + past_m - (k_on - 1.0) * self.cycle_period[1], frame),
+        )
+        phase = np.clip((frame - np.where(after, self.cycle_start[1], self.cycle_start[0])) / self.seam_frames, 0, 1)
+        fade = np.where(self.loops, 1.0 - phase * phase * (3.0 - 2.0 * phase), 0.0)
+        return frame, count, after, fade
+
+    def _walk(self, joints: np.ndarray, count: np.ndarray, after: np.ndarray, fade: np.ndarray) -> np.ndarray:
+        """``joints [P, N, J, 3]`` within their cycles moved to where the people are: seams blended, then the
+        cycle's loop step applied ``count`` times."""
+        if fade.any():
+            seam = np.where(after[..., None, None], self.seams[1], self.seams[0])
+            joints = self._blend_seam(joints, fade, seam)
+        if count.any():
+            yaw = np.where(after, self.cycle_yaw[1], self.cycle_yaw[0])
+            turn = np.exp(1j * yaw * count)
+            ratio = np.where(after, self.cycle_ratio[1], self.cycle_ratio[0])
+            straight = np.where(after, self.cycle_straight[1], self.cycle_straight[0])
+            shift = ratio * (1.0 - turn) + straight * count
+            planar = joints[..., :2].view(np.complex64)[..., 0]  # x + iy of every joint, a view into joints
+            planar *= turn.astype(np.complex64)[..., None]
+            planar += shift.astype(np.complex64)[..., None]
+        return joints
+
+    def _blend_seam(self, joints: np.ndarray, fade: np.ndarray, seam: np.ndarray) -> np.ndarray:
+        """``joints [P, N, J, 3]`` plus ``fade [P, N]`` of the ``seam [P, N, J, 3]`` offset, bone lengths kept.
+
+        The offset moves each joint; walking the tree from the root, every child is then put back at its
+        bone's length from its (already placed) parent along the offset bone's direction.
+        """
+        moved = joints + fade.astype(np.float32)[..., None, None] * seam
+        people = np.arange(len(joints))
+        for parent, child in self.tree.transpose(0, 2, 1):  # [P] parent and child joint of one bone each
+            length = np.linalg.norm(joints[people, :, child] - joints[people, :, parent], axis=-1)  # [P, N]
+            bone = moved[people, :, child] - moved[people, :, parent]
+            norm = np.linalg.norm(bone, axis=-1)
+            scale = np.where(norm > 1e-9, length / np.maximum(norm, 1e-9), 0.0)
+            moved[people, :, child] = moved[people, :, parent] + bone * scale[..., None].astype(np.float32)
+        return np.where((fade > 0.0)[..., None, None], moved, joints).astype(np.float32)
 
 
 class People:
