@@ -119,6 +119,9 @@ def test_drop_exact_drops_the_asked_share() -> None:
     assert np.all(drop_exact(np.random.default_rng(1), 5, 4, 1.0).sum(axis=1) == 1)
 
 
+RIGID = Augmentation(phase=False, speed_range=(1.0, 1.0), warp=0.0, stop_p=0.0, scale_range=(1.0, 1.0))
+
+
 def _dataset(**kwargs: object) -> ForecastDataset:
     protocol = get_protocol("nav-2s")
     clips = [
@@ -129,7 +132,7 @@ def _dataset(**kwargs: object) -> ForecastDataset:
 
 
 def test_augmented_batches_keep_the_body_rigid_and_are_seeded() -> None:
-    dataset = _dataset(augmentation=Augmentation(phase=False), drops=FrameDrops(), seed=3)
+    dataset = _dataset(augmentation=RIGID, drops=FrameDrops(), seed=3)
     batch = dataset[np.arange(0, len(dataset), 3)]
     edges = np.asarray(NAV17.edges)
     plain = _dataset()[np.arange(0, len(dataset), 3)]
@@ -150,7 +153,8 @@ def test_collate_gives_canonical_inputs_and_targets() -> None:
     batch = dataset.collate(raw)
     inputs = batch.inputs
     assert inputs.observed.shape == (len(dataset), 10, 17, 3) and inputs.valid.dtype == torch.bool
-    last = inputs.valid.shape[1] - 1 - torch.flip(inputs.valid, [1]).int().argmax(1)
+    root_valid = inputs.valid[..., 0]  # per joint [B, T_in, J]: the origin is the root where last seen
+    last = root_valid.shape[1] - 1 - torch.flip(root_valid, [1]).int().argmax(1)
     root_at_last = inputs.observed[torch.arange(len(dataset)), last, 0]
     assert torch.allclose(root_at_last, torch.zeros(3), atol=1e-5)  # origin: the root at the last valid frame
     assert torch.all(inputs.obs_times_s <= 1e-6) and torch.all(inputs.future_times_s > 0)

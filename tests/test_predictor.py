@@ -102,7 +102,7 @@ def test_history_to_grid_reads_any_rate() -> None:
     np.testing.assert_allclose(times[:, -1], fast.now_s)
     slow = _history(frames=6, rate_hz=5.0)  # 5 Hz: every other slot has no frame
     _, valid, _ = history_to_grid(slow, protocol)
-    np.testing.assert_array_equal(valid[0], np.arange(10) % 2 == 1)
+    np.testing.assert_array_equal(valid[0].all(axis=1), np.arange(10) % 2 == 1)  # per joint: [N, T_in, J]
 
 
 def test_interpolate_gaps_recovers_linear_motion() -> None:
@@ -112,7 +112,7 @@ def test_interpolate_gaps_recovers_linear_motion() -> None:
     filled = interpolate_gaps(values * valid[..., None], valid, times)
     np.testing.assert_allclose(filled[0, 1:4], values[0, 1:4], atol=1e-6)
     np.testing.assert_allclose(filled[0, 0], values[0, 1])  # held before the first valid frame
-    np.testing.assert_allclose(filled[0, 4], values[0, 3])  # and after the last
+    np.testing.assert_allclose(filled[0, 4], values[0, 4], atol=1e-6)  # extrapolated after the last
 
 
 def test_uptor_predictor_batched_gappy_and_empty(checkpoint_path: Path) -> None:

@@ -46,7 +46,10 @@ def test_training_writes_resumable_checkpoints(trained: tuple[Path, list[dict]])
     assert [r["epoch"] for r in log] == [0, 1, 2] and all(r["steps"] == 2 for r in log)
     assert len((out / "log.jsonl").read_text().splitlines()) == 3
     best = load_checkpoint(out / "best.pt", expected_protocol="nav-2s", expected_skeleton="nav17")
-    assert best.train_state is None and best.meta["train_clips"] == list(TRAIN_IDS)
+    assert best.train_state is None and best.meta["train_clips"] == sorted(TRAIN_IDS)
+    calibration = best.meta["spread_calibration"]  # factors on the spread head, fitted on validation windows
+    assert set(calibration) == {"0.5", "0.9"} and len(calibration["0.9"]) == 20
+    assert all(0 < a < b for a, b in zip(calibration["0.5"], calibration["0.9"], strict=True))
     last = load_checkpoint(out / "last.pt")
     assert last.train_state is not None and last.train_state["epoch"] == 2
     assert np.isfinite([r["val_score"] for r in log]).all()
@@ -62,7 +65,9 @@ def test_evaluate_command_on_real_files(
     code = main([*args, "--predictors", predictors, "--drop-rate", "0.3", "--stride", "5", "--out", str(tmp_path)])
     assert code == 0
     text = capsys.readouterr().out
-    assert "targets (uptor, clean input)" in text and "robustness" in text and "mpjpe_global" in text
+    assert "ratios to the baselines" in text and "robustness" in text and "mpjpe_global" in text
+    assert "target" not in text and "met" not in text.split()  # measured ratios, no pass/fail
+    assert "inside the predicted 50 % and 90 % regions" in text
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert set(metrics["results"]) == {"clean", "drop_0.3"}
     overall = metrics["results"]["drop_0.3"]["uptor"]["by_activity"]["overall"]
@@ -76,7 +81,35 @@ def test_evaluate_command_on_real_files(
     )
     for name in ("uptor", "uptor_interp", "constant_velocity", "zero_velocity", "uptor_last"):
         assert saved[f"pred_{name}"].shape == (windows, 20, 17, 3)
+        radius = saved[f"radius90_{name}"]
+        assert radius.shape == (windows, 20, 17) and radius.min() > 0 and np.all(radius >= saved[f"radius50_{name}"])
+        coverage = metrics["results"]["clean"][name]["coverage"]
+        assert len(coverage["0.9"]) == 20 and all(0.0 <= c <= 1.0 for c in coverage["0.5"] + coverage["0.9"])
+    assert metrics["ratios"]["uptor"]["ade_tr/constant_velocity@2.0s"] > 0
     assert list(saved["joint_names"][:2]) == ["pelvis", "r_hip"] and saved["window_clip"].shape == (windows,)
     # The motion transformation makes UPTor's errors the same for moved inputs (Table 3 rows agree).
     rob = metrics["robustness"]
     assert rob["both"]["uptor"]["ade_tr"] == pytest.approx(rob["original"]["uptor"]["ade_tr"], rel=1e-3)
+
+
+def test_evaluate_a_single_predictor(
+    trained: tuple[Path, list[dict]], data_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = trained
+    files = [str(data_root / "cmu/bvh/05/05_01.bvh")]
+    args = ["evaluate", "--checkpoint", str(out / "best.pt"), "--clips", *files, "--predictors", "uptor"]
+    assert main([*args, "--stride", "10", "--no-robustness"]) == 0
+    text = capsys.readouterr().out
+    assert "ratios to the baselines" not in text and "uptor" in text  # nothing to compare with, no crash
+
+
+def test_evaluate_leaves_out_clips_the_checkpoint_trained_on(
+    trained: tuple[Path, list[dict]], data_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = trained
+    files = [str(data_root / "cmu/bvh/07/07_01.bvh"), str(data_root / "cmu/bvh/05/05_01.bvh")]
+    args = ["evaluate", "--checkpoint", str(out / "best.pt"), "--clips", *files, "--stride", "10", "--no-robustness"]
+    assert main([*args, "--out", str(tmp_path)]) == 0
+    assert "1 clips left out (trained on)" in capsys.readouterr().out
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["clips"] == ["cmu:05_01"] and metrics["excluded_trained_clips"] == 1

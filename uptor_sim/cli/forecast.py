@@ -6,7 +6,14 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from uptor_sim.cli.args import file_with_suffix, fraction, output_folder, positive_float, positive_int
+from uptor_sim.cli.args import (
+    file_with_suffix,
+    fraction,
+    non_negative_float,
+    output_folder,
+    positive_float,
+    positive_int,
+)
 
 PREDICTOR_HELP = (
     "comma-separated predictors: uptor (the --checkpoint), uptor_interp (the same checkpoint, gaps interpolated, "
@@ -35,6 +42,16 @@ def register(commands: Any, bench: Any) -> None:
     train.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     train.add_argument("--resume", action="store_true", help="continue from --out/last.pt")
     train.add_argument("--max-steps-per-epoch", type=positive_int, default=None, help=argparse.SUPPRESS)
+    train.add_argument("--fold", type=int, choices=range(5), default=None, help="train on cross-validation fold K")
+    train.add_argument(
+        "--sensors",
+        default="all",
+        help="sensor presets (comma-separated, 'all' or 'none') that training windows pass through (default all)",
+    )
+    train.add_argument("--sensor-share", type=fraction, default=0.5, help="share of windows seen through a sensor")
+    train.add_argument("--still-share", type=fraction, default=0.05, help="share of windows with a standing person")
+    train.add_argument("--spread-weight", type=non_negative_float, default=0.1, help="weight of the spread loss")
+    train.add_argument("--no-motion-augment", action="store_true", help="no speed/time warping, stops, body size")
     train.set_defaults(func=_train)
 
     evaluate = commands.add_parser("evaluate", help="score predictors on a protocol's test windows")
@@ -55,6 +72,13 @@ def register(commands: Any, bench: Any) -> None:
         help="record observed, true and predicted skeletons of some test windows to this .rrd",
     )
     evaluate.add_argument("--rerun-windows", type=positive_int, default=8, help="windows, evenly spaced (default 8)")
+    evaluate.add_argument(
+        "--split",
+        choices=("subjects", "trials", "both"),
+        default="both",
+        help="test clips: new people (subjects), new trials of training people (trials), or both (default)",
+    )
+    evaluate.add_argument("--fold", type=int, choices=range(5), default=None, help="evaluate on fold K's test part")
     evaluate.set_defaults(func=_evaluate)
 
 
@@ -81,12 +105,26 @@ def _train(args: argparse.Namespace) -> int:
         max_steps_per_epoch=args.max_steps_per_epoch,
         threads=args.threads,
         device=args.device,
+        scheme="subjects" if args.fold is None else f"fold{args.fold}",
+        sensors=_sensor_presets(args.sensors),
+        sensor_share=args.sensor_share,
+        still_share=args.still_share,
+        spread_weight=args.spread_weight,
+        augment_motion=not args.no_motion_augment,
     )
     result = train(settings, args.out, resume=args.resume)
     best = min(result.log, key=lambda r: r["val_score"]) if result.log else {}
     print(f"best: {result.best_path} (epoch {best.get('epoch')}, val score {best.get('val_score', float('nan')):.4f})")
     print(f"last: {result.last_path}" + ("  (stopped by the time budget)" if result.stopped_early else ""))
     return 0
+
+
+def _sensor_presets(spec: str) -> tuple[dict[str, Any], ...]:
+    """The numbers of the simulator's sensor presets named in ``spec`` (``all``, ``none`` or a comma list)."""
+    from uptor_sim.sim.sensor import SENSOR_PRESETS, SensorConfig
+
+    names = {"all": SENSOR_PRESETS, "none": ()}.get(spec, tuple(n.strip() for n in spec.split(",") if n.strip()))
+    return tuple({"preset": name, **SensorConfig.preset(name).model_dump()} for name in names)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -105,6 +143,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         robustness=not args.no_robustness,
         threads=args.threads,
         out_dir=args.out,
+        split=args.split,
+        fold=args.fold,
     )
     print(report)
     if args.rerun is not None:

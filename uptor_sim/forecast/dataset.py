@@ -31,6 +31,7 @@ from torch.utils.data import Dataset
 from uptor_sim.errors import UptorSimError
 from uptor_sim.forecast.protocols import Protocol, get_protocol
 from uptor_sim.motion.clip import MotionClip, yaw_matrix
+from uptor_sim.perception import SensorParams, capture_slots, joint_dropout, markov_drops, range_noise
 from uptor_sim.skeletons import Skeleton, get_skeleton
 
 if TYPE_CHECKING:
@@ -45,6 +46,7 @@ __all__ = [
     "ForecastDataset",
     "FrameDrops",
     "PhasedClip",
+    "SensorCorruption",
     "TrainBatch",
     "Windows",
     "activity_group",
@@ -54,6 +56,7 @@ __all__ = [
     "phase_clip",
     "protocol_clips",
     "split_validation",
+    "still_starts",
     "window_labels",
 ]
 
@@ -166,10 +169,11 @@ def protocol_clips(
     *,
     sources: Sequence[str] | None = None,
     scheme: str = "subjects",
+    locomotion: bool = True,
     progress: bool = False,
 ) -> list[PhasedClip]:
-    """The catalog's locomotion clips of ``split`` under the split ``scheme`` for the protocol's (or the given)
-    sources; each clip's ``split`` is its split under that scheme."""
+    """The catalog's locomotion clips (with ``locomotion=False``: the other clips) of ``split`` under the split
+    ``scheme`` for the protocol's (or the given) sources; each clip's ``split`` is its split under that scheme."""
     from uptor_sim.motion.sources import catalog
 
     protocol = get_protocol(protocol)
@@ -178,7 +182,10 @@ def protocol_clips(
     if unknown:
         raise UptorSimError(f"protocol {protocol.name!r}: no catalog for data source(s) {unknown}; pass files")
     entries = [
-        e for s in wanted for e in catalog(s, locomotion_only=protocol.locomotion_only, split=split, scheme=scheme)
+        e
+        for s in wanted
+        for e in catalog(s, locomotion_only=protocol.locomotion_only and locomotion, split=split, scheme=scheme)
+        if e.locomotion == locomotion or not protocol.locomotion_only
     ]
     return load_phased(entries, protocol, progress=progress)
 
@@ -298,12 +305,44 @@ class Windows:
 
 @dataclass(frozen=True)
 class Augmentation:
-    """Random rigid motion and mirroring of training windows, and a random sub-frame phase."""
+    """Random changes of training windows a motion researcher would expect, each drawn per window.
+
+    Rigid: rotation about z (heading), translation, left/right mirroring, sub-frame phase. Motion:
+    a speed factor (log-uniform in ``speed_range``: the clip replayed faster or slower), time warping
+    (the log speed changes linearly by up to ``warp`` across the window: accelerating or slowing
+    people), a share ``stop_p`` of windows that decelerate to a standstill and stay still (pauses),
+    and body size (root-relative joints and pelvis height scaled by a factor in ``scale_range``).
+    """
 
     rotate: bool = True
     translate_m: float = 5.0  # uniform in a square of this half-width
     mirror_p: float = 0.5
     phase: bool = True
+    speed_range: tuple[float, float] = (0.8, 1.25)
+    warp: float = 0.3
+    stop_p: float = 0.05
+    scale_range: tuple[float, float] = (0.9, 1.1)
+
+
+@dataclass(frozen=True)
+class SensorCorruption:
+    """Training windows seen through a sensor: a share ``share`` of windows takes one of ``presets`` (uniformly),
+    with every noise, jitter and loss parameter scaled by a factor drawn in ``param_scale`` and the person at a
+    distance uniform in ``[0.5 m, min(range_m, max_distance_m)]``; ``occlusion_p`` of them also lose one body part
+    (one side, or everything below the pelvis) for a run of frames, as occluders and the field's edge do."""
+
+    presets: tuple[SensorParams, ...]
+    share: float = 0.5
+    param_scale: tuple[float, float] = (0.5, 1.5)
+    max_distance_m: float = 8.0
+    occlusion_p: float = 0.3
+    mean_occlusion_frames: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not self.presets:
+            raise UptorSimError("SensorCorruption: 'presets' must name at least one sensor")
+        if not 0.0 <= self.share <= 1.0:
+            raise UptorSimError(f"SensorCorruption: 'share' must be in [0, 1], got {self.share}")
 
 
 @dataclass(frozen=True)
@@ -367,6 +406,24 @@ def drop_exact(rng: np.random.Generator, windows: int, frames: int, rate: float)
     return order >= count
 
 
+def still_starts(clip: PhasedClip, length: int, rate_hz: float, *, root: int, ankles: tuple[int, int]) -> np.ndarray:
+    """Starts of the windows of a clip in which the person stands: the root travels under 0.3 m/s (and its path
+    under 0.4 m/s), rises or sinks less than 0.1 m, stays at least 0.75 m above the ankles, feet level within 0.1 m."""
+    starts = clip.window_starts(length, 1)
+    if not starts.size:
+        return starts
+    window = clip.joints[0][starts[:, None] + np.arange(length)]  # [W, L, J, 3]
+    path = window[:, :, root]
+    duration_s = (length - 1) / rate_hz
+    speed = np.linalg.norm(path[:, -1, :2] - path[:, 0, :2], axis=1) / duration_s
+    travelled = np.linalg.norm(np.diff(path[:, :, :2], axis=1), axis=2).sum(axis=1) / duration_s
+    rise = np.ptp(path[:, :, 2], axis=1)
+    feet = window[:, :, list(ankles), 2]
+    above = (path[:, :, 2] - feet.mean(axis=2)).min(axis=1)
+    level = np.abs(feet[..., 0] - feet[..., 1]).max(axis=1)
+    return starts[(speed < 0.3) & (travelled < 0.4) & (rise < 0.1) & (above > 0.75) & (level < 0.1)]
+
+
 # --- the torch dataset -------------------------------------------------------------------------------
 
 
@@ -385,6 +442,9 @@ class ForecastDataset(Dataset):
     ``dataset[indices]`` returns one augmented batch (vectorised over it); use it with
     ``DataLoader(dataset, sampler=BatchSampler(...), batch_size=None, collate_fn=dataset.collate)``.
     Randomness comes from a ``numpy.random.Generator`` seeded by ``(seed, epoch)`` (:meth:`set_epoch`).
+    ``still_clips`` contribute only their standing windows (:func:`still_starts`); standing windows of
+    every clip are repeated until they make up ``still_share`` of the index (people who stand are rare in
+    locomotion data, common in front of a robot).
     """
 
     def __init__(
@@ -395,23 +455,40 @@ class ForecastDataset(Dataset):
         stride: int = 1,
         augmentation: Augmentation | None = None,
         drops: FrameDrops | None = None,
+        sensor: SensorCorruption | None = None,
+        still_clips: Sequence[PhasedClip] = (),
+        still_share: float = 0.0,
         seed: int = 0,
         motion_transform: bool = True,
     ) -> None:
         self.protocol = get_protocol(protocol)
         self.skeleton = get_skeleton(self.protocol.skeleton)
-        self.clips = list(clips)
-        self.augmentation, self.drops = augmentation, drops
+        self.clips = [*clips, *still_clips]
+        self.augmentation, self.drops, self.sensor = augmentation, drops, sensor
         self.seed, self.motion_transform = seed, motion_transform
         length = self.protocol.window_frames
-        starts = [c.window_starts(length, stride) for c in self.clips]
-        self.index = np.concatenate(
+        ankles = _ankles(self.skeleton)
+        rate = self.protocol.rate_hz
+        moving = [c.window_starts(length, stride) for c in clips]
+        standing = [still_starts(c, length, rate, root=self.skeleton.root, ankles=ankles) for c in self.clips]
+        starts = moving + standing[len(clips) :]
+        index = np.concatenate(
             [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(starts)] + [np.zeros((0, 2), np.int64)]
         ).astype(np.int64)
+        still = np.concatenate(
+            [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(standing)] + [np.zeros((0, 2), np.int64)]
+        ).astype(np.int64)
+        self.still_windows = len(still)
+        if still_share > 0.0 and len(still):
+            copies = max(0, int(np.ceil(still_share * len(index) / (1.0 - still_share) / len(still))) - 1)
+            index = np.concatenate([index, np.tile(still, (copies, 1))])
+        self.index = index
         if not len(self.index):
             raise UptorSimError(f"protocol {self.protocol.name!r}: no windows of {length} frames in the given clips")
         self._phases = np.array([c.num_phases for c in self.clips])
         self._stack_clips()
+        self._room = self._valid_room(length)
+        self._groups = _occlusion_sides(self.skeleton)
         self.set_epoch(0)
 
     def _stack_clips(self) -> None:
@@ -424,6 +501,16 @@ class ForecastDataset(Dataset):
         self._joints = np.concatenate([c.joints.reshape(-1, *c.joints.shape[2:]) for c in self.clips])
         self._times = np.concatenate([c.times.reshape(-1) for c in self.clips])
 
+    def _valid_room(self, length: int) -> np.ndarray:
+        """``[N]`` frames from each window's start to the end of its run of frames valid at every phase."""
+        room = np.empty(len(self.index), dtype=np.int64)
+        for i, clip in enumerate(self.clips):
+            rows = np.flatnonzero(self.index[:, 0] == i)
+            bad = np.flatnonzero(~clip.valid.all(axis=0))
+            ends = np.append(bad, clip.num_frames)
+            room[rows] = ends[np.searchsorted(ends, self.index[rows, 1])] - self.index[rows, 1]
+        return np.maximum(room, length)
+
     def set_epoch(self, epoch: int) -> None:
         """Reseed the augmentation stream for ``epoch`` (same seed and epoch, same batches)."""
         self.rng = np.random.default_rng([self.seed, epoch])
@@ -432,31 +519,133 @@ class ForecastDataset(Dataset):
         return len(self.index)
 
     def __getitem__(self, indices: Sequence[int]) -> dict[str, np.ndarray]:
-        """One batch of world-frame windows (augmented, with drops) for the windows ``indices``."""
+        """One batch of world-frame windows (augmented, seen through a sensor or with drops) for ``indices``.
+
+        ``observed_valid`` is ``[B, T_in, J]``: per joint, as a sensor reports it.
+        """
         rng, aug = self.rng, self.augmentation
-        clip, start = self.index[np.asarray(indices, dtype=np.int64)].T
-        n = clip.size
-        phase = rng.integers(0, self._phases[clip]) if aug is not None and aug.phase else np.zeros(n, np.int64)
-        frames = (self._offsets[clip, phase] + start)[:, None] + np.arange(self.protocol.window_frames)
-        joints = self._joints[frames]  # [B, L, J, 3]
-        times = self._times[frames]
+        rows = np.asarray(indices, dtype=np.int64)
+        clip, start = self.index[rows].T
+        n, n_in = clip.size, self.protocol.observed
+        length, dt_s = self.protocol.window_frames, self.protocol.dt_s
+        phases = self._phases[clip]
+        phase = rng.integers(0, phases) if aug is not None and aug.phase else np.zeros(n, np.int64)
+        frames_at = self._warp(rng, aug, n, self._room[rows]) if aug is not None else np.arange(length)[None] + 0.0
+        sensed = rng.random(n) < (self.sensor.share if self.sensor is not None else 0.0)
+        offset_s = np.zeros((n, n_in))
+        captured = np.ones((n, n_in), dtype=bool)
+        params = None
+        if sensed.any():
+            params = self._sensor_params(rng, n)
+            offset_s, captured = capture_slots(rng, params["rate_hz"], params["timestamp_jitter_s"], dt_s, n_in)
+            offset_s, captured = np.where(sensed[:, None], offset_s, 0.0), captured | ~sensed[:, None]
+        position = frames_at + np.pad(offset_s / dt_s, ((0, 0), (0, length - n_in)))
+        sub = np.clip(start[:, None] * phases[:, None] + phase[:, None] + position * phases[:, None], 0.0, None)
+        sub = np.minimum(sub, ((start + self._room[rows]) * phases - 1)[:, None])
+        low = np.floor(sub).astype(np.int64)
+        high = np.minimum(low + 1, ((start + self._room[rows]) * phases - 1)[:, None])
+        weight = (sub - low).astype(np.float32)[..., None, None]
+        joints = (1.0 - weight) * self._gather(clip, low) + weight * self._gather(clip, high)  # [B, L, J, 3]
+        t0 = self._times[self._offsets[clip, phase] + start]
+        times = t0[:, None] + np.arange(length) * dt_s + np.pad(offset_s, ((0, 0), (0, length - n_in)))
         if aug is not None:
             joints = self._augment(rng, aug, joints)
-        n_in = self.protocol.observed
-        keep = self.drops.sample(rng, n, n_in) if self.drops is not None else np.ones((n, n_in), dtype=bool)
+        observed = joints[:, :n_in]
+        valid = np.broadcast_to(captured[..., None], observed.shape[:3]).copy()
+        if params is not None:
+            observed, valid = self._sense(rng, observed, valid, params, sensed)
+        if self.drops is not None:
+            valid &= (self.drops.sample(rng, n, n_in) | sensed[:, None])[..., None]
         return {
-            "observed": joints[:, :n_in] * keep[..., None, None],
-            "observed_valid": keep,
+            "observed": (observed * valid[..., None]).astype(np.float32),
+            "observed_valid": valid,
             "observed_times": times[:, :n_in],
-            "future": joints[:, n_in:],
+            "future": joints[:, n_in:].astype(np.float32),
             "future_times": times[:, n_in:],
         }
 
+    def _gather(self, clip: np.ndarray, sub: np.ndarray) -> np.ndarray:
+        """Joints ``[B, L, J, 3]`` at sub-frame indices ``sub [B, L]`` (frame * phases + phase) of each clip."""
+        phases = self._phases[clip][:, None]
+        return self._joints[self._offsets[clip[:, None], sub % phases] + sub // phases]
+
+    def _warp(self, rng: np.random.Generator, aug: Augmentation, n: int, room: np.ndarray) -> np.ndarray:
+        """``[B, L]`` clip positions (in protocol frames from the start) of each window frame: speed, warp, stops."""
+        length = self.protocol.window_frames
+        k = np.arange(length)
+        low, high = np.log(aug.speed_range[0]), np.log(aug.speed_range[1])
+        log_speed = rng.uniform(low, high, (n, 1)) + rng.uniform(-aug.warp, aug.warp, (n, 1)) * (k / (length - 1) - 0.5)
+        speed = np.exp(log_speed)
+        stops = rng.random(n) < aug.stop_p
+        stop_at = rng.uniform(0.3, 0.9, (n, 1)) * length
+        ramp = rng.uniform(2.0, 8.0, (n, 1))  # frames to slow down to a standstill
+        speed = np.where(stops[:, None], speed * np.clip((stop_at - k) / ramp, 0.0, 1.0), speed)
+        position = np.concatenate([np.zeros((n, 1)), np.cumsum(speed[:, :-1], axis=1)], axis=1)
+        fit = np.minimum(1.0, (room[:, None] - 1.0) / np.maximum(position[:, -1:], 1e-6))
+        return position * fit
+
+    def _sensor_params(self, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+        """Per-window sensor numbers: a preset drawn uniformly, its noise and loss parameters scaled at random."""
+        presets = self.sensor.presets
+        pick = rng.integers(0, len(presets), n)
+        table = {f: np.array([float(getattr(p, f) or 0.0) for p in presets])[pick] for f in _SENSOR_FIELDS}
+        low, high = self.sensor.param_scale
+        for name in _SCALED_FIELDS:
+            table[name] = table[name] * rng.uniform(low, high, n)
+        table["drop_rate"] = np.clip(table["drop_rate"], 0.0, 0.6)
+        table["joint_dropout"] = np.clip(table["joint_dropout"], 0.0, 0.5)
+        table["mean_burst_frames"] = np.maximum(table["mean_burst_frames"], 1.0)
+        table["distance_m"] = rng.uniform(
+            0.5, np.maximum(np.minimum(table["range_m"], self.sensor.max_distance_m), 1.0)
+        )
+        return table
+
+    def _sense(
+        self,
+        rng: np.random.Generator,
+        observed: np.ndarray,
+        valid: np.ndarray,
+        params: dict[str, np.ndarray],
+        sensed: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Noise, per-joint dropout, occluded body parts, too-few-joints losses and bursty frame drops."""
+        n, frames, joints = observed.shape[:3]
+        noise = range_noise(
+            rng, observed.shape, params["distance_m"], params["noise_sigma_m"], params["noise_sigma_per_m"]
+        )
+        missing = joint_dropout(rng, params["joint_dropout"], (n, frames, joints))
+        occluded = rng.random(n) < self.sensor.occlusion_p
+        part = self._part_masks(observed)[np.arange(n), rng.integers(0, 3, n)]  # [B, J]
+        first = rng.integers(0, frames, n)
+        run = rng.geometric(1.0 / self.sensor.mean_occlusion_frames, n)
+        frame = np.arange(frames)[None]
+        hidden = (occluded[:, None] & (frame >= first[:, None]) & (frame < (first + run)[:, None]))[..., None] & part[
+            :, None
+        ]
+        seen = valid & ~missing & ~hidden
+        seen &= (seen.sum(axis=2) >= params["min_visible_joints"][:, None])[..., None]
+        seen &= ~markov_drops(rng, params["drop_rate"], params["mean_burst_frames"], frames)[..., None]
+        keep_last = seen.any(axis=2).any(axis=1)  # a window with nothing seen keeps its newest frame
+        seen[~keep_last, -1] = valid[~keep_last, -1]
+        out_valid = np.where(sensed[:, None, None], seen, valid)
+        out = np.where(sensed[:, None, None, None], observed + noise, observed)
+        return out, out_valid
+
+    def _part_masks(self, observed: np.ndarray) -> np.ndarray:
+        """``[B, 3, J]`` body parts that an occluder hides: one side, the other side, everything below the pelvis."""
+        below = observed[:, -1, :, 2] < observed[:, -1, self.skeleton.root : self.skeleton.root + 1, 2]
+        sides = np.broadcast_to(self._groups, (observed.shape[0], *self._groups.shape))
+        return np.concatenate([sides, below[:, None]], axis=1)
+
     def _augment(self, rng: np.random.Generator, aug: Augmentation, joints: np.ndarray) -> np.ndarray:
         n = joints.shape[0]
+        root = self.skeleton.root
         mirror = rng.random(n) < aug.mirror_p
         flipped = joints[:, :, self.skeleton.mirror_permutation] * np.asarray([1.0, -1.0, 1.0], np.float32)
         joints = np.where(mirror[:, None, None, None], flipped, joints)
+        scale = rng.uniform(*aug.scale_range, n).astype(np.float32)[:, None, None, None]
+        pelvis = joints[:, :, root : root + 1] * np.asarray([1.0, 1.0, 0.0], np.float32)  # the root above the floor
+        joints = pelvis + (joints - pelvis) * scale
         yaw = rng.uniform(-np.pi, np.pi, n) if aug.rotate else np.zeros(n)
         shift = np.zeros((n, 3), np.float32)
         shift[:, :2] = rng.uniform(-aug.translate_m, aug.translate_m, (n, 2))
@@ -482,3 +671,27 @@ class ForecastDataset(Dataset):
         future = torch.as_tensor(batch["future"], dtype=torch.float32, device=device)
         target = to_canonical(future, inputs.frame)
         return TrainBatch(inputs, target, torch.ones(target.shape[:2], dtype=torch.bool, device=device))
+
+
+_SENSOR_FIELDS = (
+    "rate_hz", "timestamp_jitter_s", "range_m", "noise_sigma_m", "noise_sigma_per_m", "drop_rate",
+    "mean_burst_frames", "joint_dropout", "min_visible_joints",
+)  # fmt: skip
+_SCALED_FIELDS = ("timestamp_jitter_s", "noise_sigma_m", "noise_sigma_per_m", "drop_rate", "joint_dropout")
+
+
+def _ankles(skeleton: Skeleton) -> tuple[int, int]:
+    """The two ankle (or foot) joints of a skeleton, for the standing test."""
+    names = [n.lower() for n in skeleton.names]
+    found = [i for i, n in enumerate(names) if "ankle" in n] or [i for i, n in enumerate(names) if "foot" in n]
+    if len(found) < 2:
+        raise UptorSimError(f"skeleton {skeleton.name!r}: no left and right ankle joints to tell standing people")
+    return found[0], found[1]
+
+
+def _occlusion_sides(skeleton: Skeleton) -> np.ndarray:
+    """``[2, J]`` bool: the left and the right joints (mirror pairs, told apart by an ``l``/``r`` name prefix)."""
+    perm = np.asarray(skeleton.mirror_permutation)
+    paired = perm != np.arange(perm.size)
+    first = np.array([n[:1].lower() for n in skeleton.names])
+    return np.stack([paired & (first == "l"), paired & (first == "r")])

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from uptor_sim.errors import UptorSimError
-from uptor_sim.forecast.dataset import Windows, drop_exact, load_phased, protocol_clips
+from uptor_sim.forecast.dataset import PhasedClip, Windows, drop_exact, load_phased, protocol_clips
 from uptor_sim.forecast.metrics import METRIC_NAMES, STEP_ERRORS, step_errors, summarise_steps
 from uptor_sim.forecast.predictor import (
     ConstantVelocityPredictor,
@@ -28,22 +28,29 @@ from uptor_sim.forecast.predictor import (
     load_predictor,
 )
 from uptor_sim.forecast.protocols import Protocol, get_protocol
+from uptor_sim.motion.sources import split_of
 
 __all__ = [
     "ACTIVITIES",
-    "TARGETS",
+    "EVAL_SPLITS",
+    "WindowForecasts",
     "build_predictors",
+    "coverage",
     "evaluate_windows",
+    "evaluation_clips",
+    "fit_baseline_spread",
     "forecast_windows",
     "rigid_motion_robustness",
     "run_evaluation",
 ]
 
-ACTIVITIES = ("walk", "run", "turn")
-# Issue 3's targets: (predictor metric, reference predictor, ratio at most).
-TARGETS = (("ade_tr", "constant_velocity", 0.75), ("mpjpe_pose", "zero_velocity", 0.70))
-PAPER_CMU = {"ade_po_vec": 0.45, "fde_po_vec": 0.71, "ade_tr": 0.07, "fde_tr": 0.14}  # UPTor paper, CMU, 1 s
-MAX_DROP_DEGRADATION = 0.15
+ACTIVITIES = ("walk", "run", "turn", "stand")
+EVAL_SPLITS = ("subjects", "trials")
+# The UPTor paper's CMU numbers at 1 s (its own split and 31-joint skeleton; shown beside ours, never as a target).
+PAPER_CMU = {"ade_po_vec": 0.45, "fde_po_vec": 0.71, "ade_tr": 0.07, "fde_tr": 0.14}
+# Ratios printed: (metric, reference predictor).
+RATIOS = (("ade_tr", "constant_velocity"), ("mpjpe_pose", "zero_velocity"), ("mpjpe_global", "constant_velocity"))
+LEVELS = ("0.5", "0.9")
 ROBUSTNESS_TRANSLATION_M = 10.0
 
 
@@ -76,8 +83,19 @@ def build_predictors(spec: str, checkpoint: str | Path, protocol: Protocol) -> d
 # --- forecasting and scoring --------------------------------------------------------------------------
 
 
-def forecast_windows(windows: Windows, keep: np.ndarray, predictor: Predictor, *, batch_size: int = 512) -> np.ndarray:
-    """``[W, T_out, J, 3]`` forecasts of every window from its observed frames where ``keep [W, T_in]``."""
+@dataclass(frozen=True, eq=False)
+class WindowForecasts:
+    """Forecasts of every window: ``keypoints [W, T_out, J, 3]`` and the 50 % / 90 % radii ``[W, T_out, J]``."""
+
+    keypoints: np.ndarray
+    radius50: np.ndarray
+    radius90: np.ndarray
+
+
+def forecast_windows(
+    windows: Windows, keep: np.ndarray, predictor: Predictor, *, batch_size: int = 512
+) -> WindowForecasts:
+    """Forecasts of every window from its observed frames where ``keep [W, T_in]``, with their radii."""
     horizon_s = windows.protocol.horizon_s
     parts = []
     for start in range(0, len(windows), batch_size):
@@ -96,8 +114,15 @@ def forecast_windows(windows: Windows, keep: np.ndarray, predictor: Predictor, *
                 f"predictor {type(predictor).__name__}: forecast of shape {forecast.keypoints.shape} at its "
                 f"timestamps does not match the protocol's future frames {windows.future[part].shape}"
             )
-        parts.append(forecast.keypoints)
-    return np.concatenate(parts)
+        parts.append((forecast.keypoints, forecast.radius50, forecast.radius90))
+    keypoints, radius50, radius90 = (np.concatenate(column) for column in zip(*parts, strict=True))
+    return WindowForecasts(keypoints, radius50, radius90)
+
+
+def coverage(keypoints: np.ndarray, radius_m: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``[T]`` share of true joints within ``radius_m [W, T, J]`` of the forecast ``keypoints [W, T, J, 3]``."""
+    inside = np.linalg.norm(keypoints.astype(np.float64) - truth, axis=-1) <= radius_m
+    return inside.mean(axis=(0, 2))
 
 
 def _horizons(protocol: Protocol) -> dict[str, int]:
@@ -107,24 +132,27 @@ def _horizons(protocol: Protocol) -> dict[str, int]:
     return steps
 
 
-def evaluate_windows(windows: Windows, predictions: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    """Every metric per predictor, overall and per activity, at each reported horizon, plus per-step curves."""
+def evaluate_windows(windows: Windows, forecasts: Mapping[str, WindowForecasts]) -> dict[str, Any]:
+    """Every metric per predictor, overall and per activity, at each reported horizon, plus per-step curves and
+    the coverage of the 50 % and 90 % regions per step."""
     root = windows.skeleton.root
     horizons = _horizons(windows.protocol)
     groups = {"overall": np.ones(len(windows), dtype=bool)}
     groups.update({a: windows.activity == a for a in ACTIVITIES})
     out: dict[str, Any] = {}
-    for name, pred in predictions.items():
-        errors = step_errors(pred, windows.future, root=root)
+    for name, forecast in forecasts.items():
+        errors = step_errors(forecast.keypoints, windows.future, root=root)
         per_window = {h: summarise_steps(errors, steps) for h, steps in horizons.items()}
         by_group = {}
         for group, mask in groups.items():
             if not mask.any():
                 continue
             by_group[group] = {h: {m: float(v[m][mask].mean()) for m in METRIC_NAMES} for h, v in per_window.items()}
+        radii = {"0.5": forecast.radius50, "0.9": forecast.radius90}
         out[name] = {
             "by_activity": by_group,
             "per_step": {e: errors[e].mean(axis=0).tolist() for e in STEP_ERRORS},
+            "coverage": {q: coverage(forecast.keypoints, radii[q], windows.future).tolist() for q in LEVELS},
         }
     return out
 
@@ -146,8 +174,7 @@ def rigid_motion_robustness(
     }
     out: dict[str, Any] = {}
     for condition, moved in conditions.items():
-        predictions = {name: forecast_windows(moved, keep, p) for name, p in predictors.items()}
-        scores = evaluate_windows(moved, predictions)
+        scores = evaluate_windows(moved, {name: forecast_windows(moved, keep, p) for name, p in predictors.items()})
         full = f"{windows.protocol.horizon_s:.1f}s"
         out[condition] = {name: s["by_activity"]["overall"][full] for name, s in scores.items()}
     return out
@@ -177,9 +204,13 @@ def _metric_tables(title: str, scores: dict[str, Any]) -> list[str]:
     return blocks
 
 
-def _step_table(title: str, scores: dict[str, Any], protocol: Protocol) -> str:
+def _steps(protocol: Protocol) -> list[int]:
     every = max(1, protocol.predicted // 10)
-    steps = list(range(every - 1, protocol.predicted, every))
+    return list(range(every - 1, protocol.predicted, every))
+
+
+def _step_table(title: str, scores: dict[str, Any], protocol: Protocol) -> str:
+    steps = _steps(protocol)
     headers = ["predictor", "error", *(f"{(k + 1) / protocol.rate_hz:.1f}s" for k in steps)]
     rows = [
         [name, err, *(s["per_step"][err][k] for k in steps)]
@@ -189,28 +220,50 @@ def _step_table(title: str, scores: dict[str, Any], protocol: Protocol) -> str:
     return f"{title}: error per horizon step, all windows (metres)\n" + _table(headers, rows)
 
 
-def _targets(scores: dict[str, Any], protocol: Protocol) -> tuple[dict[str, Any], str]:
-    if "uptor" not in scores:
-        return {}, ""
+def _coverage_table(title: str, scores: dict[str, Any], protocol: Protocol) -> str:
+    steps = _steps(protocol)
+    headers = ["predictor", "region", *(f"{(k + 1) / protocol.rate_hz:.1f}s" for k in steps)]
+    rows = [
+        [name, f"{100 * float(q):.0f} %", *(f"{100 * s['coverage'][q][k]:.1f}%" for k in steps)]
+        for name, s in scores.items()
+        for q in LEVELS
+    ]
+    return f"{title}: share of true joints inside the predicted 50 % and 90 % regions, per horizon step\n" + _table(
+        headers, rows
+    )
+
+
+def _ratios(scores: dict[str, Any], protocol: Protocol) -> tuple[dict[str, Any], str]:
+    """Measured ratios of every predictor's errors to the baselines' (no targets, no pass/fail)."""
+    overall = {name: s["by_activity"]["overall"] for name, s in scores.items()}
     out: dict[str, Any] = {}
     rows = []
-    overall = {name: s["by_activity"]["overall"] for name, s in scores.items()}
-    for h in overall["uptor"]:
-        for metric, reference, limit in TARGETS:
-            if reference not in overall:
-                continue
-            ratio = overall["uptor"][h][metric] / overall[reference][h][metric]
-            out[f"{metric}_vs_{reference}@{h}"] = {"ratio": ratio, "target": limit, "met": ratio <= limit}
-            rows.append([f"{metric} / {reference}", h, ratio, f"<= {limit}", "yes" if ratio <= limit else "NO"])
-    if protocol.name == "cmu-paper":
+    for name in overall:
+        for h in overall[name]:
+            cells = []
+            for metric, reference in RATIOS:
+                if reference in overall and reference != name:
+                    ratio = overall[name][h][metric] / overall[reference][h][metric]
+                    out.setdefault(name, {})[f"{metric}/{reference}@{h}"] = ratio
+                    cells.append(ratio)
+                else:
+                    cells.append("-")
+            if any(c != "-" for c in cells):
+                rows.append([name, h, *cells])
+    blocks = []
+    if rows:
+        headers = ["predictor", "horizon", *(f"{m}/{r}" for m, r in RATIOS)]
+        blocks.append("ratios to the baselines (clean input)\n" + _table(headers, rows))
+    if protocol.name.startswith("cmu-paper") and "uptor" in overall:
         full = f"{protocol.horizon_s:.1f}s"
-        for metric, paper in PAPER_CMU.items():
-            value = overall["uptor"][full][metric]
-            out[f"{metric}_vs_paper@{full}"] = {"value": value, "paper": paper, "met": value <= paper}
-            rows.append([f"{metric} vs paper", full, value, f"<= {paper}", "yes" if value <= paper else "NO"])
-    if not rows:  # no baseline to compare with
-        return out, ""
-    return out, "targets (uptor, clean input)\n" + _table(["ratio", "horizon", "value", "target", "met"], rows)
+        paper_rows = [[m, overall["uptor"][full][m], PAPER_CMU[m]] for m in PAPER_CMU]
+        out["paper_cmu"] = {m: {"this": overall["uptor"][full][m], "paper": PAPER_CMU[m]} for m in PAPER_CMU}
+        blocks.append(
+            f"beside the UPTor paper's CMU results at {full} (its own split, data volume and model; "
+            "po_vec grows with the joint count: compare on the same skeleton)\n"
+            + _table(["metric", "uptor (this)", "paper"], paper_rows)
+        )
+    return out, "\n\n".join(blocks)
 
 
 def _degradation(clean: dict[str, Any], dropped: dict[str, Any], rate: float) -> tuple[dict[str, Any], str]:
@@ -222,8 +275,7 @@ def _degradation(clean: dict[str, Any], dropped: dict[str, Any], rate: float) ->
             change = {m: metrics[m] / base[m] - 1.0 for m in METRIC_NAMES}
             out.setdefault(name, {})[h] = change
             rows.append([name, h, *(f"{100 * change[m]:+.1f}%" for m in METRIC_NAMES)])
-    limit = f"{100 * MAX_DROP_DEGRADATION:.0f} %"
-    title = f"change with {100 * rate:.0f} % of observed frames dropped vs clean input (uptor target: at most {limit})"
+    title = f"change with {100 * rate:.0f} % of observed frames dropped vs clean input"
     return out, title + "\n" + _table(["predictor", "horizon", *METRIC_NAMES], rows)
 
 
@@ -244,6 +296,25 @@ def _robustness_table(table: dict[str, Any], protocol: Protocol) -> str:
     )
 
 
+def _side_by_side(reports: dict[str, dict[str, Any]], protocol: Protocol) -> str:
+    """The headline numbers of every evaluated split in one table."""
+    rows = []
+    for split, report in reports.items():
+        clean = report["results"]["clean"]
+        condition = next((k for k in report["results"] if k != "clean"), None)
+        for name, s in clean.items():
+            for h, m in s["by_activity"]["overall"].items():
+                drop = "-"
+                if condition is not None:
+                    dropped = report["results"][condition][name]["by_activity"]["overall"][h]["ade_tr"]
+                    drop = f"{100 * (dropped / m['ade_tr'] - 1.0):+.1f}%"
+                cov = s["coverage"]["0.9"]
+                rows.append([split, name, h, m["ade_tr"], m["mpjpe_pose"], m["mpjpe_global"],
+                             f"{100 * min(cov):.0f}-{100 * max(cov):.0f}%", drop])  # fmt: skip
+    headers = ["split", "predictor", "horizon", "ade_tr", "mpjpe_pose", "mpjpe_global", "90% cover", "ade_tr dropped"]
+    return f"splits side by side ({protocol.name}, clean input; coverage range over steps)\n" + _table(headers, rows)
+
+
 # --- the command -----------------------------------------------------------------------------------------
 
 
@@ -251,13 +322,13 @@ def _robustness_table(table: dict[str, Any], protocol: Protocol) -> str:
 class _Run:
     windows: Windows
     keep: np.ndarray
-    predictions: dict[str, np.ndarray]
+    forecasts: dict[str, WindowForecasts]
     scores: dict[str, Any]
 
 
 def _score(windows: Windows, keep: np.ndarray, predictors: Mapping[str, Predictor]) -> _Run:
-    predictions = {name: forecast_windows(windows, keep, p) for name, p in predictors.items()}
-    return _Run(windows, keep, predictions, evaluate_windows(windows, predictions))
+    forecasts = {name: forecast_windows(windows, keep, p) for name, p in predictors.items()}
+    return _Run(windows, keep, forecasts, evaluate_windows(windows, forecasts))
 
 
 def _write_predictions(path: Path, run: _Run) -> None:
@@ -273,8 +344,78 @@ def _write_predictions(path: Path, run: _Run) -> None:
         window_clip=w.clip_ids,
         window_start_s=w.start_s,
         window_activity=w.activity,
-        **{f"pred_{name}": p for name, p in run.predictions.items()},
+        **{f"pred_{name}": f.keypoints for name, f in run.forecasts.items()},
+        **{f"radius90_{name}": f.radius90 for name, f in run.forecasts.items()},
+        **{f"radius50_{name}": f.radius50 for name, f in run.forecasts.items()},
     )
+
+
+def evaluation_clips(protocol: Protocol, split: str, fold: int | None = None) -> list[PhasedClip]:
+    """Test clips of a split: ``subjects`` (the subject split's test part, or fold ``fold``'s) or ``trials`` (the
+    trial split's test clips of people the subject split trains on: new trials of people seen in training)."""
+    scheme = "subjects" if fold is None else f"fold{fold}"
+    if split == "subjects":
+        return protocol_clips(protocol, "test", scheme=scheme, progress=True)
+    if split == "trials":
+        clips = protocol_clips(protocol, "test", scheme="trials", progress=True)
+        return [c for c in clips if split_of(c.clip_id, scheme) == "train"]
+    raise UptorSimError(f"--split: unknown split {split!r}; expected subjects, trials or both")
+
+
+def _trained_clips(models: Mapping[str, Predictor]) -> set[str]:
+    """Every clip id any of the learned predictors was trained on (from their checkpoints)."""
+    return {
+        clip_id
+        for p in models.values()
+        if isinstance(p, UPTorPredictor)
+        for clip_id in p.checkpoint.meta.get("train_clips", ())
+    }
+
+
+def _evaluate_split(
+    phased: Sequence[PhasedClip],
+    protocol: Protocol,
+    models: Mapping[str, Predictor],
+    *,
+    drop_rate: float,
+    stride: int,
+    seed: int,
+    robustness: bool,
+) -> tuple[dict[str, Any], list[str], _Run]:
+    """Scores, report blocks and the main run of one set of test clips."""
+    windows = Windows.from_clips(phased, protocol, stride=stride)
+    rng = np.random.default_rng(seed)
+    all_kept = np.ones((len(windows), protocol.observed), dtype=bool)
+    clean = _score(windows, all_kept, models)
+    main = _score(windows, drop_exact(rng, len(windows), protocol.observed, drop_rate), models) if drop_rate else clean
+    condition = f"drop_{drop_rate:g}" if drop_rate else "clean"
+    ratios, ratios_text = _ratios(clean.scores, protocol)
+    counts = {a: int((windows.activity == a).sum()) for a in np.unique(windows.activity)}
+    report: dict[str, Any] = {
+        "clips": sorted(set(windows.clip_ids.tolist())),
+        "windows": len(windows),
+        "activity_windows": counts,
+        "results": {"clean": clean.scores, condition: main.scores},
+        "ratios": ratios,
+    }
+    blocks = [
+        f"{len(windows)} windows from {len(report['clips'])} clips ("
+        + ", ".join(f"{k} {v}" for k, v in counts.items())
+        + ")",
+        *_metric_tables("clean", clean.scores),
+        _step_table("clean", clean.scores, protocol),
+        _coverage_table("clean", clean.scores, protocol),
+    ]
+    if ratios_text:
+        blocks.append(ratios_text)
+    if drop_rate:
+        blocks.extend([*_metric_tables(condition, main.scores), _coverage_table(condition, main.scores, protocol)])
+        report["drop_degradation"], text = _degradation(clean.scores, main.scores, drop_rate)
+        blocks.append(text)
+    if robustness:
+        report["robustness"] = rigid_motion_robustness(windows, models, all_kept, np.random.default_rng(seed + 1))
+        blocks.append(_robustness_table(report["robustness"], protocol))
+    return report, blocks, main
 
 
 def run_evaluation(
@@ -289,57 +430,74 @@ def run_evaluation(
     robustness: bool = True,
     threads: int = 1,
     out_dir: str | Path | None = None,
+    split: str = "both",
+    fold: int | None = None,
 ) -> str:
-    """``uptor-sim evaluate``: score the predictors, write ``metrics.json``/``predictions.npz``, return the report."""
+    """``uptor-sim evaluate``: score the predictors on the subject split, the trial split or both (or on given
+    files), write ``metrics.json`` and ``predictions.npz``, return the report.
+
+    Clips any learned predictor trained on are left out (and counted), so no number reads training data.
+    The first split evaluated fills the top level of ``metrics.json`` and ``predictions.npz``; every split is
+    under ``splits`` (and ``predictions_<split>.npz``)."""
     import torch
 
     torch.set_num_threads(threads)
     protocol = get_protocol(protocol)
     if not 0.0 <= drop_rate < 1.0:
         raise UptorSimError(f"--drop-rate must be in [0, 1), got {drop_rate}")
-    phased = load_phased(clips, protocol) if clips else protocol_clips(protocol, "test", progress=True)
-    windows = Windows.from_clips(phased, protocol, stride=stride)
     models = build_predictors(predictors, checkpoint, protocol)
-    rng = np.random.default_rng(seed)
-    all_kept = np.ones((len(windows), protocol.observed), dtype=bool)
-    clean = _score(windows, all_kept, models)
-    main = _score(windows, drop_exact(rng, len(windows), protocol.observed, drop_rate), models) if drop_rate else clean
-    condition = f"drop_{drop_rate:g}" if drop_rate else "clean"
-    targets, targets_text = _targets(clean.scores, protocol)
-    counts = {a: int((windows.activity == a).sum()) for a in np.unique(windows.activity)}
-    report = {
+    trained = _trained_clips(models)
+    if clips:
+        sets = {"files": load_phased(clips, protocol)}
+    else:
+        names = EVAL_SPLITS if split == "both" else (split,)
+        sets = {name: evaluation_clips(protocol, name, fold) for name in names}
+    reports: dict[str, dict[str, Any]] = {}
+    blocks: list[str] = []
+    first_run: _Run | None = None
+    for name, phased in sets.items():
+        unseen = [c for c in phased if c.clip_id not in trained]
+        report, text, run = _evaluate_split(
+            unseen,
+            protocol,
+            models,
+            drop_rate=drop_rate,
+            stride=stride,
+            seed=seed,
+            robustness=robustness and not reports,
+        )
+        report["excluded_trained_clips"] = len(phased) - len(unseen)
+        reports[name] = report
+        first_run = first_run or run
+        excluded = (
+            f"; {report['excluded_trained_clips']} clips left out (trained on)" if len(unseen) < len(phased) else ""
+        )
+        blocks.append(f"== split {name}: protocol {protocol.name}, frames dropped {100 * drop_rate:.0f} %{excluded}")
+        blocks.extend(text)
+        if out_dir is not None and len(reports) > 1:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            _write_predictions(Path(out_dir) / f"predictions_{name}.npz", run)
+    if len(reports) > 1:
+        blocks.append(_side_by_side(reports, protocol))
+    primary = next(iter(reports.values()))
+    summary = {
         "protocol": protocol.to_dict(),
         "checkpoint": str(checkpoint),
-        "data": [str(c) for c in clips] if clips else "test split",
-        "clips": sorted(set(windows.clip_ids.tolist())),
-        "windows": len(windows),
-        "activity_windows": counts,
+        "data": [str(c) for c in clips]
+        if clips
+        else f"test clips, split {split}" + ("" if fold is None else f", fold {fold}"),
         "drop_rate": drop_rate,
         "seed": seed,
-        "results": {"clean": clean.scores, condition: main.scores},
-        "targets": targets,
+        **primary,
+        "splits": reports,
     }
     if "uptor" in models:
-        report["checkpoint_meta"] = _checkpoint_summary(models["uptor"])
-    header = (
-        f"protocol {protocol.name}: {len(windows)} windows from {len(report['clips'])} clips "
-        f"({', '.join(f'{k} {v}' for k, v in counts.items())}); input frames dropped: {100 * drop_rate:.0f} %"
-    )
-    blocks = [header, *_metric_tables("clean", clean.scores), _step_table("clean", clean.scores, protocol)]
-    if targets_text:
-        blocks.append(targets_text)
-    if drop_rate:
-        blocks.extend([*_metric_tables(condition, main.scores), _step_table(condition, main.scores, protocol)])
-        report["drop_degradation"], text = _degradation(clean.scores, main.scores, drop_rate)
-        blocks.append(text)
-    if robustness:
-        report["robustness"] = rigid_motion_robustness(windows, models, all_kept, np.random.default_rng(seed + 1))
-        blocks.append(_robustness_table(report["robustness"], protocol))
+        summary["checkpoint_meta"] = _checkpoint_summary(models["uptor"])
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(report, indent=1) + "\n")
-        _write_predictions(out / "predictions.npz", main)
+        (out / "metrics.json").write_text(json.dumps(summary, indent=1) + "\n")
+        _write_predictions(out / "predictions.npz", first_run)
         blocks.append(f"wrote {out / 'metrics.json'} and {out / 'predictions.npz'}")
     return "\n\n".join(blocks)
 
@@ -356,4 +514,24 @@ def _checkpoint_summary(predictor: Predictor) -> dict[str, Any]:
         "commit": meta.get("commit"),
         "epoch": meta.get("epoch"),
         "settings": meta.get("settings"),
+        "train_clips": len(meta.get("train_clips", ())),
     }
+
+
+def fit_baseline_spread(
+    windows: Windows, levels: Sequence[float] = (0.5, 0.9)
+) -> dict[str, dict[float, tuple[float, float, float]]]:
+    """Parabolas ``a + b * lead_s + c * lead_s ** 2`` (least squares) through the per-step quantiles of each
+    baseline's joint errors on ``windows`` (clean input): the source of ``baselines.BASELINE_SPREAD_M``."""
+    keep = np.ones((len(windows), windows.protocol.observed), dtype=bool)
+    lead_s = (np.arange(windows.protocol.predicted) + 1) / windows.protocol.rate_hz
+    out: dict[str, dict[float, tuple[float, float, float]]] = {}
+    for name, predictor in (("constant_velocity", ConstantVelocityPredictor(windows.protocol.rate_hz)),
+                            ("zero_velocity", ZeroVelocityPredictor(windows.protocol.rate_hz))):  # fmt: skip
+        error = np.linalg.norm(forecast_windows(windows, keep, predictor).keypoints - windows.future, axis=-1)
+        per_step = error.transpose(1, 0, 2).reshape(error.shape[1], -1)
+        out[name] = {}
+        for level in levels:
+            c2, c1, c0 = np.polyfit(lead_s, np.quantile(per_step, level, axis=1), 2)
+            out[name][level] = (round(float(c0), 3), round(float(c1), 3), round(float(c2), 3))
+    return out

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from uptor_sim.errors import CheckpointError, DataFormatError, UptorSimError
-from uptor_sim.forecast.baselines import constant_velocity, last_valid, zero_velocity
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, spread_radius, zero_velocity
 from uptor_sim.forecast.protocols import Protocol as ForecastProtocol
 from uptor_sim.forecast.protocols import get_protocol
 from uptor_sim.resources import checkpoint_path
@@ -49,6 +49,7 @@ __all__ = [
     "ZeroVelocityPredictor",
     "export_checkpoint",
     "interpolate_gaps",
+    "interpolate_joint_gaps",
     "load_checkpoint",
     "load_predictor",
     "model_inputs",
@@ -113,8 +114,18 @@ class History:
 
     @property
     def frame_valid(self) -> np.ndarray:
-        """``[N, T]``: a frame is usable when all of its joints are valid."""
+        """``[N, T]``: a frame is complete when all of its joints are valid."""
         return self.valid if self.valid.ndim == 2 else self.valid.all(axis=2)
+
+    @property
+    def joint_valid(self) -> np.ndarray:
+        """``[N, T, J]`` per-joint validity (a per-frame mask broadcast over the joints)."""
+        return self.valid if self.valid.ndim == 3 else np.broadcast_to(self.valid[..., None], self.keypoints.shape[:3])
+
+    @property
+    def any_valid(self) -> np.ndarray:
+        """``[N]``: the person was seen at all (some joint of some frame is valid)."""
+        return self.joint_valid.any(axis=(1, 2))
 
     @property
     def now_s(self) -> np.ndarray:
@@ -124,12 +135,33 @@ class History:
 
 @dataclass(frozen=True, eq=False)
 class Forecast:
-    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories."""
+    """Predicted ``keypoints [N, K, J, 3]`` at ``timestamps [N, K]``; ``defined [N]`` is False for empty histories.
+
+    ``radius90 [N, K, J]`` (float32 metres) is the radius of the ball around each predicted joint that holds the
+    true joint 90 % of the time, ``radius50`` the same for 50 %. A predictor that gives none gets the
+    constant-velocity baseline's (:func:`~uptor_sim.forecast.baselines.spread_radius`, by lead time), never zeros.
+    """
 
     keypoints: np.ndarray
     timestamps: np.ndarray
     defined: np.ndarray
     skeleton: Skeleton = field(default_factory=lambda: get_skeleton("nav17"))
+    radius90: np.ndarray | None = None
+    radius50: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        shape = np.asarray(self.keypoints).shape[:3]
+        times = np.asarray(self.timestamps, dtype=np.float64)
+        step_s = np.diff(times, axis=-1)[..., :1] if times.shape[-1] > 1 else np.full((*times.shape[:-1], 1), 0.1)
+        lead_s = times - times[..., :1] + step_s
+        for name, level in (("radius90", 0.9), ("radius50", 0.5)):
+            value = getattr(self, name)
+            if value is None:
+                value = spread_radius(lead_s, shape[2], level=level)
+            value = np.asarray(value, dtype=np.float32)
+            if value.shape != shape:
+                raise DataFormatError(f"Forecast: field {name!r}: expected shape {shape}, found {value.shape}")
+            object.__setattr__(self, name, value)
 
 
 @runtime_checkable
@@ -148,14 +180,20 @@ def future_times(now_s: np.ndarray, rate_hz: float, horizon_s: float) -> np.ndar
 
 
 def _baseline_forecast(history: History, rate_hz: float, horizon_s: float, hold_still: bool) -> Forecast:
-    """A baseline forecast that reads the history as it is, at any rate and with any gaps."""
+    """A baseline forecast that reads the history as it is (per-joint validity, any rate, any gaps), with the
+    baseline's own error radii by lead time."""
     times = future_times(history.now_s, rate_hz, horizon_s)
-    valid = history.frame_valid
+    valid = history.valid
     if hold_still:
         keypoints = zero_velocity(history.keypoints, valid, times)
     else:
         keypoints = constant_velocity(history.keypoints, valid, history.timestamps, times, root=history.skeleton.root)
-    return Forecast(keypoints, times, valid.any(axis=1), history.skeleton)
+    defined = history.any_valid
+    lead_s = times - history.now_s[:, None]
+    name = "zero_velocity" if hold_still else "constant_velocity"
+    joints = history.skeleton.num_joints
+    radius90, radius50 = (spread_radius(lead_s, joints, baseline=name, level=q) for q in (0.9, 0.5))
+    return Forecast(keypoints, times, defined, history.skeleton, radius90, radius50)
 
 
 @dataclass(frozen=True)
@@ -197,7 +235,7 @@ class ModelInputs:
     """Canonical-frame tensors for ``UPTor.forward`` and the frame that maps its output back to the world."""
 
     observed: torch.Tensor  # [B, T_in, J, 3] float32, zeros where invalid
-    valid: torch.Tensor  # [B, T_in] bool
+    valid: torch.Tensor  # [B, T_in] or [B, T_in, J] bool
     obs_times_s: torch.Tensor  # [B, T_in] float32, <= 0, relative to the last valid frame, 0 where invalid
     future_times_s: torch.Tensor  # [B, T_out] float32, > 0
     frame: CanonicalFrame
@@ -213,16 +251,20 @@ def model_inputs(
     motion_transform: bool = True,
     device: str | torch.device = "cpu",
 ) -> ModelInputs:
-    """Turn world-frame windows (absolute float64 times) into the model's canonical, relative-time input."""
+    """Turn world-frame windows (absolute float64 times) into the model's canonical, relative-time input.
+
+    ``valid`` is per frame ``[B, T_in]`` or per joint ``[B, T_in, J]``; times are relative to the last frame
+    with any valid joint."""
     import torch
 
     from uptor_sim.forecast.transform import CanonicalFrame, canonical_frame, to_canonical
 
     valid_np = np.asarray(valid, dtype=bool)
+    frame_valid = valid_np if valid_np.ndim == 2 else valid_np.any(axis=2)
     obs_times_s = np.asarray(obs_times_s, dtype=np.float64)
-    index, exists = last_valid(valid_np)
+    index, exists = last_valid(frame_valid)
     t_last = np.where(exists, np.take_along_axis(obs_times_s, index[:, None], axis=1)[:, 0], obs_times_s[:, -1])
-    obs_rel = np.where(valid_np, obs_times_s - t_last[:, None], 0.0)
+    obs_rel = np.where(frame_valid, obs_times_s - t_last[:, None], 0.0)
     fut_rel = np.asarray(future_times_s, dtype=np.float64) - t_last[:, None]
     points = torch.as_tensor(np.asarray(observed, dtype=np.float32), device=device)
     mask = torch.as_tensor(valid_np, device=device)
@@ -234,21 +276,26 @@ def model_inputs(
         frame = CanonicalFrame(
             origin=torch.zeros(points.shape[0], 3, device=device), yaw_rad=torch.zeros(points.shape[0], device=device)
         )
-    canonical = to_canonical(points, frame) * mask[..., None, None]
+    canonical = to_canonical(points, frame) * (mask[..., None, None] if mask.ndim == 2 else mask[..., None])
     obs_rel_t = torch.as_tensor(obs_rel, dtype=torch.float32, device=device)
     fut_rel_t = torch.as_tensor(fut_rel, dtype=torch.float32, device=device)
     return ModelInputs(canonical, mask, obs_rel_t, fut_rel_t, frame)
 
 
 def interpolate_gaps(values: np.ndarray, valid: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """Fill invalid frames of ``values [N, T, ...]`` linearly in time between valid ones, holding at the ends."""
+    """Fill invalid frames of ``values [N, T, ...]`` (``valid [N, T]``) linearly in time between valid ones; after
+    the last valid frame, extrapolate the motion of the last two valid frames (hold with only one); before the
+    first, hold it. So a lost newest frame continues the person's motion instead of freezing it."""
     n, t = valid.shape
     frames = np.broadcast_to(np.arange(t), (n, t))
     prev = np.maximum.accumulate(np.where(valid, frames, -1), axis=1)
     nxt = np.minimum.accumulate(np.where(valid, frames, t)[:, ::-1], axis=1)[:, ::-1]
+    before_last, _ = last_valid(valid, 1)
+    tail = (nxt >= t) & (prev >= 0) & (valid.sum(axis=1) >= 2)[:, None]  # past the last valid frame, two seen
     prev_ok, next_ok = prev >= 0, nxt < t
     prev = np.where(prev_ok, prev, np.where(next_ok, nxt, 0))
     nxt = np.where(next_ok, nxt, prev)
+    prev = np.where(tail, before_last[:, None], prev)  # the segment (before last, last) carried past its end
     t_prev = np.take_along_axis(times_s, prev, axis=1)
     t_next = np.take_along_axis(times_s, nxt, axis=1)
     weight = np.where(nxt > prev, (times_s - t_prev) / np.where(nxt > prev, t_next - t_prev, 1.0), 0.0)
@@ -257,6 +304,15 @@ def interpolate_gaps(values: np.ndarray, valid: np.ndarray, times_s: np.ndarray)
     v_next = np.take_along_axis(values, nxt.reshape(shape), axis=1)
     filled = v_prev + (v_next - v_prev) * weight.reshape(shape)
     return np.where(valid.reshape(shape), values, filled).astype(values.dtype)
+
+
+def interpolate_joint_gaps(keypoints: np.ndarray, valid: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """:func:`interpolate_gaps` joint by joint for ``keypoints [N, T, J, 3]`` with ``valid [N, T, J]``."""
+    n, t, j, _ = keypoints.shape
+    flat = np.moveaxis(keypoints, 2, 1).reshape(n * j, t, 3)
+    mask = np.moveaxis(valid, 2, 1).reshape(n * j, t)
+    filled = interpolate_gaps(flat, mask, np.repeat(times_s, j, axis=0))
+    return np.moveaxis(filled.reshape(n, j, t, 3), 1, 2)
 
 
 # --- checkpoints ------------------------------------------------------------------------------------------
@@ -464,18 +520,21 @@ def export_checkpoint(source: str | Path, target: str | Path, *, half: bool = Tr
 def history_to_grid(history: History, protocol: ForecastProtocol) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Map a history at any rate onto the protocol's ``observed`` grid slots ending at ``history.now_s``.
 
-    Slot i (time ``now - (T_in - 1 - i) / rate``) takes the valid frame in ``(slot - dt/2, slot + dt/2]``
-    nearest to it, with that frame's own timestamp; returns ``(keypoints, valid, timestamps)``.
+    Slot i (time ``now - (T_in - 1 - i) / rate``) takes the frame with any valid joint in
+    ``(slot - dt/2, slot + dt/2]`` nearest to it, with that frame's own timestamp and per-joint validity;
+    returns ``(keypoints [N, T_in, J, 3], valid [N, T_in, J], timestamps [N, T_in])``.
     """
     half_s = 0.5 / protocol.rate_hz
     grid = history.now_s[:, None] - np.arange(protocol.observed - 1, -1, -1) / protocol.rate_hz  # [N, T_in]
     offset = history.timestamps[:, None, :] - grid[:, :, None]  # [N, T_in, T]
-    inside = (offset > -half_s) & (offset <= half_s + 1e-9) & history.frame_valid[:, None, :]
+    seen = history.joint_valid.any(axis=2)
+    inside = (offset > -half_s) & (offset <= half_s + 1e-9) & seen[:, None, :]
     score = np.where(inside, np.abs(offset), np.inf)
     pick = np.argmin(score, axis=2)
-    valid = np.isfinite(np.take_along_axis(score, pick[..., None], axis=2)[..., 0])
-    keypoints = np.take_along_axis(history.keypoints, pick[..., None, None], axis=1) * valid[..., None, None]
-    times = np.where(valid, np.take_along_axis(history.timestamps, pick, axis=1), grid)
+    filled = np.isfinite(np.take_along_axis(score, pick[..., None], axis=2)[..., 0])
+    valid = np.take_along_axis(history.joint_valid, pick[..., None], axis=1) & filled[..., None]
+    keypoints = np.take_along_axis(history.keypoints, pick[..., None, None], axis=1) * valid[..., None]
+    times = np.where(filled, np.take_along_axis(history.timestamps, pick, axis=1), grid)
     return keypoints.astype(np.float32), valid, times
 
 
@@ -495,6 +554,8 @@ class UPTorPredictor:
         self.gap_mode = gap_mode
         self.device = device
         self.model = checkpoint.model.to(device).eval()
+        stored = checkpoint.meta.get("spread_calibration")
+        self.calibration = {q: np.asarray(v, dtype=np.float32) for q, v in stored.items()} if stored else None
 
     @property
     def rate_hz(self) -> float:
@@ -517,10 +578,10 @@ class UPTorPredictor:
             )
         times = future_times(history.now_s, self.rate_hz, horizon_s)
         keypoints, valid, obs_times = history_to_grid(history, self.protocol)
-        defined = valid.any(axis=1)
+        defined = valid.any(axis=(1, 2))
         if self.gap_mode == "interpolate":
-            keypoints = interpolate_gaps(keypoints, valid, obs_times)
-            valid = np.broadcast_to(defined[:, None], valid.shape).copy()
+            keypoints = interpolate_joint_gaps(keypoints, valid, obs_times)
+            valid = np.broadcast_to(valid.any(axis=1, keepdims=True), valid.shape).copy()
         if history.num_people == 0:
             empty = np.zeros((0, times.shape[1], self.skeleton.num_joints, 3), np.float32)
             return Forecast(empty, times, defined, self.skeleton)
@@ -534,12 +595,19 @@ class UPTorPredictor:
             device=self.device,
         )
         with torch.no_grad():
-            canonical = self.model(inputs.observed, inputs.valid, inputs.obs_times_s, inputs.future_times_s)
+            canonical, scale = self.model.forward_with_scale(
+                inputs.observed, inputs.valid, inputs.obs_times_s, inputs.future_times_s
+            )
             world = to_world(canonical, inputs.frame).cpu().numpy()
         world = np.where(defined[:, None, None, None], world, 0.0).astype(np.float32)
         if not np.isfinite(world).all():
             raise CheckpointError(f"{self.checkpoint.path}: the model's forecast is not finite (NaN or inf)")
-        return Forecast(world, times, defined, self.skeleton)
+        if scale is None or self.calibration is None:
+            return Forecast(world, times, defined, self.skeleton)
+        steps = times.shape[1]
+        scale_np = scale.cpu().numpy()
+        radius90, radius50 = (scale_np * self.calibration[q][None, :steps, None] for q in ("0.9", "0.5"))
+        return Forecast(world, times, defined, self.skeleton, radius90, radius50)
 
 
 def load_predictor(

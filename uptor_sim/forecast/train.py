@@ -29,6 +29,7 @@ from uptor_sim.forecast.dataset import (
     ForecastDataset,
     FrameDrops,
     PhasedClip,
+    SensorCorruption,
     check_train_clips,
     drop_exact,
     protocol_clips,
@@ -36,8 +37,9 @@ from uptor_sim.forecast.dataset import (
 )
 from uptor_sim.forecast.predictor import load_checkpoint, save_checkpoint
 from uptor_sim.forecast.protocols import get_protocol
-from uptor_sim.forecast.uptor import UPTor, UPTorConfig, l2_loss
+from uptor_sim.forecast.uptor import UPTor, UPTorConfig, l2_loss, scale_loss
 from uptor_sim.motion.sources import split_of
+from uptor_sim.perception import SensorParams
 
 __all__ = ["TrainResult", "TrainSettings", "git_commit", "train"]
 
@@ -65,6 +67,11 @@ class TrainSettings:
     stride: int = 1
     val_fraction: float = 0.1  # share of the given training clips held out when no validation clips are given
     scheme: str = "subjects"  # split scheme: train on its train part (minus the trial split's test), select on val
+    sensors: tuple[dict[str, Any], ...] = ()  # sensor presets (SensorParams fields) that training windows pass through
+    sensor_share: float = 0.5  # share of training windows seen through one of the sensors
+    still_share: float = 0.05  # share of training windows with a standing person (repeated as needed)
+    spread_weight: float = 0.1  # weight of the spread head's likelihood beside the L2 loss
+    augment_motion: bool = True  # speed and time warping, stops, body size (rigid changes and mirroring always)
     max_steps_per_epoch: int | None = None
     threads: int = 1
     device: str | None = None
@@ -78,7 +85,7 @@ class TrainSettings:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "sources": list(self.sources)}
+        return {**dataclasses.asdict(self), "sources": list(self.sources), "sensors": [dict(s) for s in self.sensors]}
 
 
 @dataclass
@@ -123,23 +130,30 @@ def _device(requested: str | None) -> torch.device:
 
 
 @torch.no_grad()
-def _validate(model: UPTor, dataset: ForecastDataset, device: torch.device, batch_size: int) -> dict[str, float]:
-    """Mean L2 loss and root/pose errors (canonical frame) on fixed, unaugmented windows, clean and with drops."""
+def _validate(
+    model: UPTor, dataset: ForecastDataset, device: torch.device, batch_size: int
+) -> tuple[dict[str, float], dict[str, list[float]] | None]:
+    """Mean L2 loss and root/pose errors (canonical frame) on fixed, unaugmented windows, clean and with drops;
+    and the spread calibration: per horizon step, the 50 % and 90 % quantiles of error / predicted scale."""
     model.eval()
     rng = np.random.default_rng(12345)
     keep_drop = drop_exact(rng, len(dataset), dataset.protocol.observed, VAL_DROP_RATE)
     root = dataset.skeleton.root
     sums = {"loss": 0.0, "loss_drop": 0.0, "ade_tr": 0.0, "mpjpe_pose": 0.0}
+    ratios: list[torch.Tensor] = []
     for start in range(0, len(dataset), batch_size):
         idx = np.arange(start, min(start + batch_size, len(dataset)))
         raw = dataset[idx]
         for key, keep in (("loss", None), ("loss_drop", keep_drop[idx])):
             if keep is not None:
-                raw = {**raw, "observed": raw["observed"] * keep[..., None, None], "observed_valid": keep}
+                valid = raw["observed_valid"] & keep[..., None]
+                raw = {**raw, "observed": raw["observed"] * valid[..., None], "observed_valid": valid}
             batch = dataset.collate(raw, device)
             i = batch.inputs
-            pred = model(i.observed, i.valid, i.obs_times_s, i.future_times_s)
+            pred, scale = model.forward_with_scale(i.observed, i.valid, i.obs_times_s, i.future_times_s)
             sums[key] += float(l2_loss(pred, batch.target)) * idx.size
+            if scale is not None:
+                ratios.append(((pred - batch.target).norm(dim=-1) / scale).transpose(0, 1).reshape(pred.shape[1], -1))
             if keep is None:
                 sums["ade_tr"] += (
                     float((pred[..., root, :] - batch.target[..., root, :]).norm(dim=-1).mean()) * idx.size
@@ -148,7 +162,19 @@ def _validate(model: UPTor, dataset: ForecastDataset, device: torch.device, batc
                 sums["mpjpe_pose"] += float(rel.norm(dim=-1).mean()) * idx.size
     out = {k: v / len(dataset) for k, v in sums.items()}
     out["score"] = 0.5 * (out["loss"] + out["loss_drop"])
-    return out
+    if not ratios:
+        return out, None
+    steps = torch.cat(ratios, dim=1)  # [T_out, windows x joints x conditions]
+    levels = torch.tensor([0.5, 0.9], dtype=steps.dtype)
+    quantiles = torch.quantile(steps, levels, dim=1)
+    return out, {"0.5": quantiles[0].tolist(), "0.9": quantiles[1].tolist()}
+
+
+def _windows_per_source(dataset: ForecastDataset) -> dict[str, int]:
+    """Distinct windows (start frames, before repetition of standing windows) per data source."""
+    unique = np.unique(dataset.index, axis=0)
+    sources = np.array([c.source for c in dataset.clips])[unique[:, 0]]
+    return {str(k): int(v) for k, v in zip(*np.unique(sources, return_counts=True), strict=True)}
 
 
 def _datasets(
@@ -156,20 +182,36 @@ def _datasets(
 ) -> tuple[ForecastDataset, ForecastDataset]:
     protocol = get_protocol(settings.protocol)
     schemes = (settings.scheme, "trials")
+    still_clips: list[PhasedClip] = []
     if train_clips is None:
         clips = protocol_clips(protocol, "train", sources=settings.sources, scheme=settings.scheme, progress=True)
         train_clips = [c for c in clips if split_of(c.clip_id, "trials") == "train"]
         val_clips = protocol_clips(protocol, "val", sources=settings.sources, scheme=settings.scheme, progress=True)
+        if settings.still_share > 0:
+            others = protocol_clips(
+                protocol, "train", sources=settings.sources, scheme=settings.scheme, locomotion=False
+            )
+            still_clips = [c for c in others if split_of(c.clip_id, "trials") == "train"]
     elif val_clips is None:
         train_clips, val_clips = split_validation(train_clips, settings.val_fraction, seed=settings.seed)
         check_train_clips(val_clips, schemes)
-    check_train_clips(train_clips, schemes)
+    check_train_clips([*train_clips, *still_clips], schemes)
+    motion = {} if settings.augment_motion else {"speed_range": (1.0, 1.0), "warp": 0.0, "stop_p": 0.0,
+                                                  "scale_range": (1.0, 1.0)}  # fmt: skip
+    sensor = (
+        SensorCorruption(tuple(SensorParams.from_mapping(p) for p in settings.sensors), share=settings.sensor_share)
+        if settings.sensors and settings.sensor_share > 0
+        else None
+    )
     train_set = ForecastDataset(
         train_clips,
         protocol,
         stride=settings.stride,
-        augmentation=Augmentation(),
+        augmentation=Augmentation(**motion),
         drops=FrameDrops(max_fraction=settings.drop_max) if settings.drop_max > 0 else None,
+        sensor=sensor,
+        still_clips=still_clips,
+        still_share=settings.still_share,
         seed=settings.seed,
         motion_transform=settings.motion_transform,
     )
@@ -228,8 +270,10 @@ def train(
     meta_base = {
         "settings": settings.to_dict(),
         "commit": commit,
-        "train_clips": [c.clip_id for c in train_set.clips],
-        "val_clips": [c.clip_id for c in val_set.clips],
+        "train_clips": sorted(c.clip_id for c in train_set.clips),
+        "val_clips": sorted(c.clip_id for c in val_set.clips),
+        "windows_per_source": {"train": _windows_per_source(train_set), "val": _windows_per_source(val_set)},
+        "still_windows": train_set.still_windows,
         "train_windows": len(train_set),
         "val_windows": len(val_set),
         "parameters": model.count_parameters(),
@@ -252,9 +296,10 @@ def train(
                 break
             batch = train_set.collate(raw, device)
             i = batch.inputs
-            loss = l2_loss(
-                model(i.observed, i.valid, i.obs_times_s, i.future_times_s), batch.target, batch.target_valid
-            )
+            pred, scale = model.forward_with_scale(i.observed, i.valid, i.obs_times_s, i.future_times_s)
+            loss = l2_loss(pred, batch.target, batch.target_valid)
+            if scale is not None and settings.spread_weight > 0:
+                loss = loss + settings.spread_weight * scale_loss(scale, pred, batch.target)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -267,7 +312,7 @@ def train(
                 stopped_early = True
                 break
         bar.close()
-        val = _validate(model, val_set, device, 256)
+        val, calibration = _validate(model, val_set, device, 256)
         record = {
             "epoch": epoch,
             "train_loss": epoch_loss / max(steps, 1),
@@ -282,6 +327,8 @@ def train(
         if progress:
             print(json.dumps(record))
         meta = {**meta_base, "epoch": epoch, "val": val, "trained_s": time.monotonic() - started}
+        if calibration is not None:
+            meta["spread_calibration"] = calibration  # factors on the spread head's scale, fitted on validation
         args = (model, config, protocol, train_set.skeleton)
         if val["score"] < best_score:
             best_score = val["score"]

@@ -30,7 +30,7 @@ from torch import Tensor, nn
 from uptor_sim.errors import CheckpointError, DataFormatError, UptorSimError
 from uptor_sim.skeletons import Skeleton
 
-__all__ = ["UPTor", "UPTorConfig", "l2_loss", "relative_attention", "relative_index"]
+__all__ = ["UPTor", "UPTorConfig", "l2_loss", "relative_attention", "relative_index", "scale_loss"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,7 @@ class UPTorConfig:
     gat_layers: int = 2
     max_relative_distance: int = 20
     use_graph: bool = True  # False: a linear joint embedding instead of the graph network (ablation)
+    spread_head: bool = False  # a per-step, per-joint error scale beside the pose (the named configurations have it)
     time_unit_s: float = 0.1  # nominal frame interval; timestamps are measured in these units
 
     def __post_init__(self) -> None:
@@ -90,9 +91,9 @@ class UPTorConfig:
 
 
 _NAMED: dict[str, UPTorConfig] = {
-    "paper": UPTorConfig(),
+    "paper": UPTorConfig(spread_head=True),
     "compact": UPTorConfig(
-        joint_dim=12, num_heads=4, num_encoder_layers=2, num_decoder_layers=1, ff_dim=512, gat_heads=2
+        joint_dim=12, num_heads=4, num_encoder_layers=2, num_decoder_layers=1, ff_dim=512, gat_heads=2, spread_head=True
     ),
 }
 
@@ -366,6 +367,10 @@ class UPTor(nn.Module):
         self.output = nn.Linear(width, joints * 3)
         nn.init.zeros_(self.output.weight)  # start as the zero-velocity forecast
         nn.init.zeros_(self.output.bias)
+        self.spread = nn.Linear(width, joints) if config.spread_head else None
+        if self.spread is not None:
+            nn.init.zeros_(self.spread.weight)
+            nn.init.constant_(self.spread.bias, math.log(0.1))  # 10 cm to start with
         spatial = sinusoid(torch.arange(joints, dtype=torch.float32), sinusoid_frequencies(config.joint_dim))
         self.register_buffer("spatial_encoding", spatial.reshape(width), persistent=False)
         self.register_buffer("time_frequencies", sinusoid_frequencies(width), persistent=False)
@@ -375,6 +380,13 @@ class UPTor(nn.Module):
     def forward(self, observed: Tensor, valid: Tensor, obs_times_s: Tensor, future_times_s: Tensor) -> Tensor:
         """Canonical ``observed [B, T_in, J, 3]`` with ``valid [B, T_in]`` or ``[B, T_in, J]`` and times in
         seconds relative to the last observed frame -> ``[B, T_out, J, 3]`` at ``future_times_s [B, T_out]``."""
+        return self.forward_with_scale(observed, valid, obs_times_s, future_times_s)[0]
+
+    def forward_with_scale(
+        self, observed: Tensor, valid: Tensor, obs_times_s: Tensor, future_times_s: Tensor
+    ) -> tuple[Tensor, Tensor | None]:
+        """The forecast and its expected error ``scale [B, T_out, J]`` (metres; None without a spread head):
+        the mean distance of the true joint from the forecast, learned by a Laplace likelihood (:func:`scale_loss`)."""
         observed, joint_valid = self._clean(observed, valid, obs_times_s)
         batch, steps_in = observed.shape[:2]
         if future_times_s.ndim != 2 or future_times_s.shape[0] != batch:
@@ -390,9 +402,10 @@ class UPTor(nn.Module):
         queries = _dropout(tokens[:, steps_in:] + tokens_time[:, steps_in:], p, training)
         frame_valid = joint_valid.any(-1)
         encoded = self._encoder_pass(graph, frame_valid, obs_times_s)
-        x = self._decoder_pass(queries, future_times_s, encoded, graph, frame_valid)
-        offsets = self.output(self.decoder_norm(x)).view(batch, -1, *base.shape[1:])
-        return base[:, None] + offsets
+        x = self.decoder_norm(self._decoder_pass(queries, future_times_s, encoded, graph, frame_valid))
+        offsets = self.output(x).view(batch, -1, *base.shape[1:])
+        scale = self.spread(x).clamp(-7.0, 3.0).exp() if self.spread is not None else None
+        return base[:, None] + offsets, scale
 
     def encode(self, observed: Tensor, valid: Tensor, obs_times_s: Tensor) -> Tensor:
         """Encoder outputs ``[B, T_in, D]``: output t depends only on observed frames up to t (causal)."""
@@ -418,7 +431,7 @@ class UPTor(nn.Module):
             ),
             "gat": count(self.embed) if graph else 0,
             "embedding": count(self.missing) + (0 if graph else count(self.embed)),
-            "output": count(self.output),
+            "output": count(self.output) + (count(self.spread) if self.spread is not None else 0),
         }
 
     # --- internals ------------------------------------------------------------------------------
@@ -495,3 +508,10 @@ def l2_loss(pred: Tensor, target: Tensor, mask: Tensor | None = None) -> Tensor:
         )
     weight = (mask if mask.shape == distance.shape else mask[..., None]).expand_as(distance).to(distance.dtype)
     return (distance * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def scale_loss(scale: Tensor, pred: Tensor, target: Tensor) -> Tensor:
+    """Negative log-likelihood of the (detached) forecast distances under a Laplace law of mean ``scale [..., T, J]``:
+    ``log b + d / b``, minimised by ``b = E[d]``; it trains the spread without pulling on the forecast."""
+    distance = torch.linalg.vector_norm(pred.detach() - target, dim=-1)
+    return (scale.log() + distance / scale).mean()
