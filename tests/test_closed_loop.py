@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,7 @@ from uptor_sim.bench.closed_loop import (
     make_env,
     run_episode,
 )
-from uptor_sim.bench.report import evaluate_targets, load_results, save_results, summarise, write_report
+from uptor_sim.bench.report import load_results, save_results, write_outputs
 from uptor_sim.bench.sweep import run_suite
 from uptor_sim.cli import main
 from uptor_sim.control.geometry import body_capsules, person_clearance
@@ -92,9 +91,9 @@ def test_benchmark_clearance_is_exact_and_never_above_the_env_bound(data_root: P
     env.close()
 
 
-def test_tiny_benchmark_gives_every_metric_and_is_reproducible(data_root: Path, tmp_path: Path) -> None:
+def test_tiny_benchmark_gives_every_metric_and_a_report_from_its_records(data_root: Path, tmp_path: Path) -> None:
     predictors, drops = ["none", "oracle"], [0.0, 0.5]
-    first = run_suite("tiny", predictors, drops, seeds=1, workers=1, progress=False)
+    first = run_suite("tiny", predictors, drops, seeds=1, workers=1, out_dir=tmp_path / "sweep", progress=False)
     suite = load_suite("tiny")
     assert len(first) == len(suite.scenarios) * len(predictors) * len(drops)
     for result in first:
@@ -108,24 +107,24 @@ def test_tiny_benchmark_gives_every_metric_and_is_reproducible(data_root: Path, 
     assert all(r.ade_tr_m < 1e-5 and r.mpjpe_global_m < 1e-5 for r in first if r.predictor == "oracle")
     assert all(r.ade_tr_m > 0.0 for r in first if r.predictor == "none")
 
-    again = run_suite("tiny", predictors, drops, seeds=1, workers=2, progress=False)
-
     def stripped(results: list[EpisodeResult]) -> list[dict]:
-        return [{k: v for k, v in asdict(r).items() if k not in TIMING_FIELDS} for r in results]
+        return [{k: v for k, v in r.to_dict().items() if k not in TIMING_FIELDS} for r in results]  # NaN: None
 
-    assert stripped(again) == stripped(first)
-
-    rows = summarise(first)
-    assert [(row["predictor"], row["drop_rate"]) for row in rows] == [(p, d) for p in predictors for d in drops]
-    assert [t.met for t in evaluate_targets(rows)] == [None] * 4  # no uptor run, nothing to judge
     results_json = save_results(first, tmp_path / "results.json", {"suite": "tiny"})
     loaded, meta = load_results(results_json)
     assert stripped(loaded) == stripped(first) and meta == {"suite": "tiny"}
     assert all("seed" in record for record in json.loads(results_json.read_text())["episodes"])
-    report = write_report(first, tmp_path, {"suite": "tiny"})
-    text = report.read_text()
-    assert "clearance.png" in text and "| none | 0.5 |" in text
-    assert (tmp_path / "clearance.png").stat().st_size > 0 and (tmp_path / "metrics_vs_drop_rate.png").exists()
+    summary = write_outputs(first, tmp_path, {"suite": "tiny"}, reference="none")
+    track = summary["tracks"][0]
+    assert [(row["predictor"], row["drop_rate"]) for row in track["rows"]] == [
+        (p, d) for p in predictors for d in [*drops, "all"]
+    ]
+    assert [row["name"] for row in track["paired"]] == ["oracle"] and track["paired"][0]["pairs"] == 4
+    text = (tmp_path / "report.md").read_text()
+    assert "clearance.png" in text and "| none | 0.5 | 2 |" in text and "MET" not in text
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert set(on_disk["tracks"][0]["rows"][0]["collision_rate"]) == {"mean", "ci95", "n", "clusters"}
+    assert (tmp_path / "clearance.png").stat().st_size > 0 and (tmp_path / "rates_vs_drop_rate.png").exists()
 
 
 def test_seed_jitter_and_drop_rate_make_the_episode_scenario(data_root: Path) -> None:

@@ -62,6 +62,8 @@ _PUBLIC: dict[str, str] = {
     "prepare_episode": "uptor_sim.bench.closed_loop",
     "NullRecorder": "uptor_sim.bench.closed_loop",
     "run_suite": "uptor_sim.bench.sweep",
+    "run_sweep": "uptor_sim.bench.sweep",
+    "EpisodeTask": "uptor_sim.bench.sweep",
     # visualisation
     "EpisodeRecorder": "uptor_sim.viz.rerun",
     "record_episode": "uptor_sim.viz.rerun",

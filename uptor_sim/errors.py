@@ -21,3 +21,7 @@ class CheckpointError(UptorSimError, ValueError):
 
 class DataNotFoundError(UptorSimError, FileNotFoundError):
     """The data root or a file inside it is missing; the message says how to point at or fetch the data."""
+
+
+class SweepError(UptorSimError, ValueError):
+    """A benchmark sweep cannot run or resume as asked: its output folder, its stored records, its tasks."""

@@ -1,42 +1,125 @@
-"""Sweeps: every (scenario, predictor, drop rate, seed) of a suite as picklable tasks, run in local processes.
+"""Sweeps: a suite's scenario x planner x predictor x sensor x drop rate x seed as picklable tasks.
 
-Each episode depends only on its own task, so results are reproducible whatever the number of workers.
+A backend executes tasks and returns records, nothing else: :class:`LocalBackend` runs them in this process
+(``workers=1``) or in ``forkserver`` worker processes, one torch thread each and in the main process alike, so
+that records are bit-identical whatever the number of workers. Scheduling, streaming, retries and resume live
+in :func:`run_sweep`, in one place, so another backend (e.g. Ray) can run the same tasks into the same records.
+Every finished episode is appended to ``OUT/results.jsonl`` and flushed to disk as it finishes
+(:mod:`uptor_sim.bench.records`); SIGINT and SIGTERM stop the workers and keep what finished.
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import hashlib
 import multiprocessing
+import multiprocessing.connection
 import os
-from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+import pickle
+import signal
+import threading
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any, Protocol
 
-from uptor_sim.bench.closed_loop import EpisodeResult, Jitter, Suite, load_suite, run_episode, scenario_file
-from uptor_sim.control.planner import Forecaster, PlannerConfig, make_forecaster
+from uptor_sim.bench.closed_loop import (
+    DEFAULT_PLANNER,
+    EpisodeResult,
+    Jitter,
+    Suite,
+    load_suite,
+    prepare_episode,
+    run_episode,
+)
+from uptor_sim.bench.records import RecordLog, existing_records
+from uptor_sim.control.planner import Forecaster, make_forecaster, planner_config
+from uptor_sim.errors import ScenarioError, SweepError, UptorSimError
 
-__all__ = ["EpisodeTask", "predictor_label", "run_suite", "suite_tasks"]
+__all__ = [
+    "SCENARIO_SENSOR",
+    "Backend",
+    "EpisodeTask",
+    "LocalBackend",
+    "SweepInterrupted",
+    "TaskFailure",
+    "episode_arguments",
+    "predictor_label",
+    "run_suite",
+    "run_sweep",
+    "run_task",
+    "suite_task",
+    "suite_tasks",
+]
+
+SCENARIO_SENSOR = "scenario"  # the sensor the scenario file declares, with no preset replacing it
 
 
 @dataclass(frozen=True)
 class EpisodeTask:
-    """Everything one episode depends on (picklable, for worker processes)."""
+    """Everything one episode depends on (picklable, for worker processes and other backends)."""
 
-    scenario: str
-    predictor: str
-    seed: int
-    drop_rate: float
-    jitter: Jitter
-    time_limit_s: float | None
-    config: PlannerConfig
+    scenario: str  # a scenario file
+    predictor: str  # a predictor name, a checkpoint path, or LABEL=SOURCE
+    planner: str = DEFAULT_PLANNER  # a name of control.planner.PLANNER_VARIANTS
+    sensor: str = SCENARIO_SENSOR  # a sensor preset replacing the scenario's sensor, or "scenario"
+    drop_rate: float | None = None  # replaces the sensor's whole-frame drop rate
+    seed: int = 0
+    jitter: Jitter = field(default_factory=Jitter)
+    time_limit_s: float | None = None
+
+    @property
+    def key(self) -> str:
+        """The task's identity in a sweep's records, e.g. ``crossing/uptor/sampling/kinect-metrabs/drop0.2/seed3``."""
+        drop = "scenario" if self.drop_rate is None else f"{self.drop_rate:g}"
+        label = predictor_label(self.predictor)[0]
+        return f"{Path(self.scenario).stem}/{label}/{self.planner}/{self.sensor}/drop{drop}/seed{self.seed}"
+
+    def settings(self) -> dict[str, Any]:
+        """What a stored record must match to stand for this task on resume: the task and its inputs' contents."""
+        return {
+            "scenario": self.scenario,
+            "scenario_sha256": _file_sha256(self.scenario),
+            "predictor": self.predictor,
+            "predictor_sha256": _file_sha256(_predictor_file(self.predictor)),
+            "planner": self.planner,
+            "sensor": self.sensor,
+            "drop_rate": self.drop_rate,
+            "seed": self.seed,
+            "jitter": self.jitter.model_dump(),
+            "time_limit_s": self.time_limit_s,
+        }
 
 
-_FORECASTERS: dict[str, Forecaster] = {}
+def _file_sha256(path: str | Path | None) -> str | None:
+    """The SHA-256 of a file's bytes, or None when there is no such file."""
+    if path is None or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _predictor_file(spec: str) -> Path | None:
+    """The checkpoint a predictor spec loads, or None for the analytic predictors and the oracles."""
+    source = predictor_label(spec)[1]
+    if source == "uptor":
+        from uptor_sim.forecast.predictor import DEFAULT_CHECKPOINT
+
+        return Path(DEFAULT_CHECKPOINT)
+    return Path(source) if Path(source).suffix else None
 
 
 def predictor_label(spec: str) -> tuple[str, str]:
     """``"uptor=path/to.pt"`` -> ``("uptor", "path/to.pt")``; a bare name is its own label."""
     label, _, source = spec.partition("=")
     return (label, source) if source else (spec, spec)
+
+
+# --- executing one task (in any process) --------------------------------------------------------------------
+
+_FORECASTERS: dict[str, Forecaster] = {}
 
 
 def _forecaster(spec: str) -> Forecaster:
@@ -46,28 +129,330 @@ def _forecaster(spec: str) -> Forecaster:
     return _FORECASTERS[spec]
 
 
-def _init_worker() -> None:
-    """One thread per worker for torch and BLAS, so that workers do not fight over the cores."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a declared dependency
-        return
-    torch.set_num_threads(1)
+def episode_arguments(task: EpisodeTask, forecaster: Forecaster | None = None) -> dict[str, Any]:
+    """The :func:`run_episode` arguments of a task (``forecaster`` stands in for its predictor spec when given).
+
+    :func:`uptor_sim.viz.rerun.record_episode` takes the same, so a recorded episode is the sweep's episode.
+    """
+    return {
+        "scenario": task.scenario,
+        "predictor": forecaster if forecaster is not None else predictor_label(task.predictor)[1],
+        "seed": task.seed,
+        "drop_rate": task.drop_rate,
+        "sensor": None if task.sensor == SCENARIO_SENSOR else task.sensor,
+        "jitter": task.jitter,
+        "time_limit_s": task.time_limit_s,
+        "config": planner_config(task.planner),
+        "predictor_name": predictor_label(task.predictor)[0],
+        "planner": task.planner,
+    }
 
 
-def _run_task(task: EpisodeTask) -> EpisodeResult:
+def run_task(task: EpisodeTask) -> EpisodeResult:
     """Run one task, loading each predictor once per process."""
-    return run_episode(
-        task.scenario,
-        _forecaster(task.predictor),
-        task.seed,
-        task.drop_rate,
-        jitter=task.jitter,
-        time_limit_s=task.time_limit_s,
-        config=task.config,
-        predictor_name=predictor_label(task.predictor)[0],
-    )
+    return run_episode(**episode_arguments(task, _forecaster(task.predictor)))
+
+
+def check_tasks(tasks: Sequence[EpisodeTask]) -> None:
+    """Fail before any work on what would fail later: unknown planners, predictors, sensors and drop rates.
+
+    Each distinct (scenario, sensor, drop rate, time limit) is prepared once, which loads its clips (and so
+    fills the clip cache the workers read).
+    """
+    keys = collections.Counter(task.key for task in tasks)
+    duplicates = [key for key, count in keys.items() if count > 1]
+    if duplicates:
+        raise SweepError(f"the sweep lists the same task more than once: {duplicates[0]}")
+    for name in dict.fromkeys(task.planner for task in tasks):
+        planner_config(name)
+    for spec in dict.fromkeys(task.predictor for task in tasks):
+        _forecaster(spec)
+    episodes = dict.fromkeys((t.scenario, t.sensor, t.drop_rate, t.time_limit_s, t.jitter) for t in tasks)
+    for scenario, sensor, drop_rate, time_limit_s, jitter in episodes:
+        preset = None if sensor == SCENARIO_SENSOR else sensor
+        prepare_episode(scenario, 0, drop_rate, sensor=preset, jitter=jitter, time_limit_s=time_limit_s)
+
+
+# --- backends -----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A task that did not produce a record: its error (raised again above) or a lost worker (retried)."""
+
+    error: BaseException | None  # the exception the episode raised; None when the worker process died
+    detail: str  # a traceback or the worker's exit code
+
+
+class Backend(Protocol):
+    """Executes tasks and hands back each one's record (or failure) as it finishes; nothing else."""
+
+    def submit(self, key: str, task: EpisodeTask) -> None: ...
+
+    def next_done(self) -> tuple[str, EpisodeResult | TaskFailure]: ...
+
+    def close(self) -> None: ...
+
+
+def _single_thread() -> int:
+    """One thread for torch, OpenMP and BLAS, so that workers do not fight over cores and results do not depend
+    on the thread count; returns the previous torch thread count."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    return previous
+
+
+def _exit_when_closed(lifeline: multiprocessing.connection.Connection) -> None:
+    """Exit this worker as soon as the main process closes its end of ``lifeline`` or dies (even by SIGKILL)."""
+
+    def watch() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            lifeline.recv()
+        os._exit(0)
+
+    threading.Thread(target=watch, name="lifeline", daemon=True).start()
+
+
+def _worker_main(tasks: multiprocessing.connection.Connection, lifeline: multiprocessing.connection.Connection) -> None:
+    """A worker process: run the tasks received on ``tasks`` one by one and send back each record or failure."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the main one decides
+    _exit_when_closed(lifeline)
+    _single_thread()
+    while True:
+        try:
+            key, task = tasks.recv()
+        except EOFError:
+            return
+        try:
+            outcome: EpisodeResult | TaskFailure = run_task(task)
+        except Exception as exc:
+            outcome = TaskFailure(_picklable(exc), traceback.format_exc())
+        tasks.send((key, outcome))
+
+
+def _picklable(exc: BaseException) -> BaseException:
+    """``exc`` itself when it survives pickling, else a RuntimeError with its text."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+    except Exception:
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+    return exc
+
+
+@dataclass
+class _Worker:
+    process: Any
+    tasks: multiprocessing.connection.Connection
+    lifeline: multiprocessing.connection.Connection
+    key: str | None = None  # the task it runs
+
+
+class LocalBackend:
+    """Runs tasks in this process (``workers=1``) or in ``workers`` ``forkserver`` processes.
+
+    Each process loads a predictor once and uses one torch thread. A worker exits when the main process closes
+    its lifeline pipe or dies, so neither :meth:`close` nor a SIGKILL of the main process leaves workers behind.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        if workers < 1:
+            raise SweepError(f"workers: expected at least 1, found {workers}")
+        self.workers = workers
+        self._queue: collections.deque[tuple[str, EpisodeTask]] = collections.deque()
+        self._pool: list[_Worker] = []
+        self._main_threads = _single_thread() if workers == 1 else None
+        method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+        self._context = multiprocessing.get_context(method)
+
+    def submit(self, key: str, task: EpisodeTask) -> None:
+        self._queue.append((key, task))
+
+    def next_done(self) -> tuple[str, EpisodeResult | TaskFailure]:
+        """Block until a task finishes; its key and record (or failure)."""
+        if self.workers == 1:
+            key, task = self._queue.popleft()
+            try:
+                return key, run_task(task)
+            except Exception as exc:
+                return key, TaskFailure(exc, traceback.format_exc())
+        self._dispatch()
+        busy = [w for w in self._pool if w.key is not None]
+        if not busy:
+            raise SweepError("no task is running: nothing to wait for")
+        ready = multiprocessing.connection.wait([w.tasks for w in busy] + [w.process.sentinel for w in busy])
+        for worker in busy:
+            if worker.tasks in ready:
+                try:
+                    key, outcome = worker.tasks.recv()
+                except EOFError:
+                    break  # died while answering: handled as a lost worker below
+                worker.key = None
+                return key, outcome
+        worker = next(w for w in busy if w.process.sentinel in ready or not w.process.is_alive())
+        worker.process.join()
+        key, worker.key = worker.key, None
+        self._retire(worker)
+        return key, TaskFailure(None, f"worker process {worker.process.pid} exited with {worker.process.exitcode}")
+
+    def _dispatch(self) -> None:
+        """Give queued tasks to idle workers, starting workers up to ``self.workers``."""
+        while self._queue:
+            idle = next((w for w in self._pool if w.key is None), None)
+            if idle is None and len(self._pool) < self.workers:
+                idle = self._start_worker()
+            if idle is None:
+                return
+            idle.key, task = self._queue.popleft()
+            idle.tasks.send((idle.key, task))
+
+    def _start_worker(self) -> _Worker:
+        mine, theirs = self._context.Pipe()
+        lifeline_r, lifeline_w = self._context.Pipe(duplex=False)
+        process = self._context.Process(target=_worker_main, args=(theirs, lifeline_r), daemon=True)
+        process.start()
+        theirs.close()
+        lifeline_r.close()
+        worker = _Worker(process, mine, lifeline_w)
+        self._pool.append(worker)
+        return worker
+
+    def _retire(self, worker: _Worker) -> None:
+        worker.tasks.close()
+        worker.lifeline.close()
+        self._pool.remove(worker)
+
+    def close(self) -> None:
+        """Stop every worker now (a running episode is abandoned) and restore the main process's threads."""
+        for worker in self._pool:
+            worker.lifeline.close()  # the worker exits at once
+        for worker in list(self._pool):
+            worker.process.join(timeout=5.0)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.tasks.close()
+            self._pool.remove(worker)
+        self._queue.clear()
+        if self._main_threads is not None:
+            import torch
+
+            torch.set_num_threads(self._main_threads)
+            self._main_threads = None
+
+    def __enter__(self) -> LocalBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --- scheduling: what runs, streaming, retries, resume ----------------------------------------------------------
+
+
+class SweepInterrupted(UptorSimError):
+    """SIGINT or SIGTERM stopped a sweep; the finished episodes are kept in ``results.jsonl``."""
+
+    def __init__(self, signal_name: str, done: int, total: int, path: Path) -> None:
+        super().__init__(f"{signal_name}: stopped after {done} of {total} episodes; they are kept in {path}")
+        self.signal_name, self.done, self.total, self.path = signal_name, done, total, path
+
+
+class _Stop(BaseException):
+    """Raised by the signal handler in the main thread."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal_name = signal.Signals(signum).name
+
+
+def _raise_stop(signum: int, _frame: FrameType | None) -> None:
+    raise _Stop(signum)
+
+
+class _StopOnSignals:
+    """Turns SIGINT and SIGTERM into :class:`_Stop` while a sweep runs (in the main thread only)."""
+
+    def __enter__(self) -> None:
+        self.saved: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self.saved[signum] = signal.signal(signum, _raise_stop)
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self.saved.items():
+            signal.signal(signum, handler)
+
+
+def run_sweep(
+    tasks: Sequence[EpisodeTask],
+    out_dir: str | Path,
+    *,
+    backend: Backend | None = None,
+    workers: int = 1,
+    resume: bool = False,
+    replace: bool = False,
+    retries: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[EpisodeResult]:
+    """Run ``tasks`` into ``OUT/results.jsonl`` and return every record, in task order.
+
+    Records already in the file are kept and their tasks skipped when ``resume`` (their settings must match);
+    ``replace`` starts the file afresh; otherwise a folder that already holds records is refused. A task whose
+    worker died is run again up to ``retries`` times; an error raised by an episode stops the sweep. SIGINT and
+    SIGTERM stop it too (:class:`SweepInterrupted`); what finished stays on disk either way.
+    """
+    log = RecordLog(out_dir)
+    done = {} if replace else existing_records(log, tasks, resume=resume)
+    check_tasks(tasks)
+    if replace:
+        log.clear()
+    by_key = {task.key: task for task in tasks}
+    pending = [task for task in tasks if task.key not in done]
+    attempts = collections.Counter[str]()
+    if progress is not None:
+        progress(len(done), len(tasks))
+    with _StopOnSignals():
+        backend = backend or LocalBackend(workers)
+        try:
+            with log.appending():
+                for task in pending:
+                    backend.submit(task.key, task)
+                while len(done) < len(tasks):
+                    key, outcome = backend.next_done()
+                    if isinstance(outcome, TaskFailure):
+                        attempts[key] += 1
+                        if outcome.error is None and attempts[key] <= retries:
+                            backend.submit(key, by_key[key])
+                            continue
+                        raise _task_error(key, outcome)
+                    log.append(by_key[key], outcome)
+                    done[key] = outcome
+                    if progress is not None:
+                        progress(len(done), len(tasks))
+        except _Stop as stop:
+            raise SweepInterrupted(stop.signal_name, len(done), len(tasks), log.path) from None
+        finally:
+            backend.close()
+    return [done[task.key] for task in tasks]
+
+
+def _task_error(key: str, failure: TaskFailure) -> BaseException:
+    """The error to raise for a failed task: the episode's own error with the task named, or a SweepError."""
+    if isinstance(failure.error, UptorSimError):
+        return type(failure.error)(f"task {key}: {failure.error}") if _rebuildable(failure.error) else failure.error
+    if failure.error is None:
+        return SweepError(f"task {key}: {failure.detail}, again after retrying")
+    return SweepError(f"task {key} failed:\n{failure.detail}")
+
+
+def _rebuildable(error: BaseException) -> bool:
+    return len(error.args) == 1 and isinstance(error.args[0], str)
+
+
+# --- suites -----------------------------------------------------------------------------------------------------
 
 
 def suite_tasks(
@@ -75,18 +460,43 @@ def suite_tasks(
     predictors: Sequence[str],
     drop_rates: Sequence[float],
     seeds: Iterable[int],
-    config: PlannerConfig | None = None,
+    *,
+    planners: Sequence[str] = (DEFAULT_PLANNER,),
+    sensors: Sequence[str] = (SCENARIO_SENSOR,),
 ) -> list[EpisodeTask]:
-    """Every (scenario, predictor, drop rate, seed) of a sweep, in a fixed order."""
-    config = config or PlannerConfig()
+    """Every (scenario, planner, predictor, sensor, drop rate, seed) of a sweep, in a fixed order."""
     seeds = list(seeds)
     return [
-        EpisodeTask(str(scenario_file(e.scenario)), p, s, float(r), suite.jitter, e.time_limit_s, config)
-        for e in suite.scenarios
+        EpisodeTask(entry.scenario, p, planner, sensor, float(r), s, suite.jitter, entry.time_limit_s)
+        for entry in suite.scenarios
+        for planner in planners
         for p in predictors
+        for sensor in sensors
         for r in drop_rates
         for s in seeds
     ]
+
+
+def suite_task(
+    suite: str | Suite,
+    suites_path: str | Path,
+    scenario: str,
+    predictor: str,
+    *,
+    planner: str = DEFAULT_PLANNER,
+    sensor: str | None = None,
+    drop_rate: float | None = None,
+    seed: int = 0,
+) -> EpisodeTask:
+    """The task of episode ``seed`` of ``scenario`` in a suite: the suite's jitter and the entry's time limit."""
+    suite = load_suite(suite, suites_path) if isinstance(suite, str) else suite
+    wanted = Path(scenario).stem
+    entry = next((e for e in suite.scenarios if Path(e.scenario).stem == wanted), None)
+    if entry is None:
+        found = ", ".join(Path(e.scenario).stem for e in suite.scenarios)
+        raise ScenarioError(f"suite {suite.name!r} has no scenario {wanted!r}; it has {found}")
+    sensor = sensor or SCENARIO_SENSOR
+    return EpisodeTask(entry.scenario, predictor, planner, sensor, drop_rate, seed, suite.jitter, entry.time_limit_s)
 
 
 def run_suite(
@@ -96,34 +506,41 @@ def run_suite(
     seeds: int | Iterable[int] = 1,
     workers: int = 1,
     *,
-    config: PlannerConfig | None = None,
+    out_dir: str | Path,
+    planners: Sequence[str] = (DEFAULT_PLANNER,),
+    sensors: Sequence[str] = (SCENARIO_SENSOR,),
+    resume: bool = False,
+    replace: bool = False,
     progress: bool = True,
 ) -> list[EpisodeResult]:
-    """Run every combination of a suite, in ``workers`` local processes (``forkserver``), with a progress bar.
+    """Run every combination of a suite into ``OUT/results.jsonl`` (see :func:`run_sweep`), with a progress bar.
 
     ``predictors`` are names or checkpoint paths, optionally labelled (``uptor=path/to.pt``); ``seeds`` is a
-    count (seeds 0..n-1) or the seeds themselves. Results come back in task order.
+    count (seeds 0..n-1) or the seeds themselves. Records come back in task order.
     """
-    from tqdm import tqdm
-
     suite = load_suite(suite) if isinstance(suite, str) else suite
     seeds = range(seeds) if isinstance(seeds, int) else seeds
-    for spec in predictors:  # fail before starting workers, e.g. on a missing checkpoint
-        _forecaster(spec)
-    tasks = suite_tasks(suite, predictors, drop_rates, seeds, config)
-    bar = tqdm(total=len(tasks), desc=f"closed loop ({suite.name})", unit="episode", disable=not progress)
-    results: list[EpisodeResult | None] = [None] * len(tasks)
-    if workers <= 1:
-        for i, task in enumerate(tasks):
-            results[i] = _run_task(task)
-            bar.update()
-    else:
-        method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-        context = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-            futures = {pool.submit(_run_task, task): i for i, task in enumerate(tasks)}
-            for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                bar.update()
-    bar.close()
-    return [r for r in results if r is not None]
+    tasks = suite_tasks(suite, predictors, drop_rates, seeds, planners=planners, sensors=sensors)
+    with _ProgressBar(f"closed loop ({suite.name})", progress) as bar:
+        return run_sweep(tasks, out_dir, workers=workers, resume=resume, replace=replace, progress=bar)
+
+
+class _ProgressBar:
+    """A callable ``(done, total)`` that moves a tqdm bar, or None when disabled."""
+
+    def __init__(self, description: str, enabled: bool) -> None:
+        self.description, self.enabled, self.bar = description, enabled, None
+
+    def __enter__(self) -> Callable[[int, int], None] | None:
+        return self.update if self.enabled else None
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, desc=self.description, unit="episode")
+        self.bar.update(done - self.bar.n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -16,6 +16,7 @@ from typing import Any
 from uptor_sim.errors import DataNotFoundError
 
 PREDICTORS = ("none", "constant_velocity", "uptor", "oracle")
+SENSORS = ("full-view", "kinect-metrabs")  # perception apart from prediction: a 360-degree view, then the real one
 DROP_RATES = (0.0, 0.5)
 RECORDED = ("turn_veer", "uptor", 0)  # scenario, predictor, seed of the recorded episode
 
@@ -96,34 +97,39 @@ def _forecast_stage(out_dir: Path) -> dict[str, Any]:
 
 
 def _closed_loop_stage(out_dir: Path, seeds: int, workers: int) -> dict[str, Any]:
-    """The short ``demo`` suite for every predictor, clean and with half the sensor frames dropped."""
+    """The short ``demo`` suite for every predictor and two sensor tracks, clean and with half the frames dropped."""
     from uptor_sim.bench.closed_loop import load_suite
+    from uptor_sim.bench.report import write_outputs
     from uptor_sim.bench.sweep import run_suite
-    from uptor_sim.cli.closed_loop import report_results
+    from uptor_sim.cli.closed_loop import print_summary
 
     suite = load_suite("demo")
-    count = len(suite.scenarios) * len(PREDICTORS) * len(DROP_RATES) * seeds
+    count = len(suite.scenarios) * len(PREDICTORS) * len(SENSORS) * len(DROP_RATES) * seeds
     print(f"\n== 3/4 closed loop: suite 'demo' ({', '.join(Path(s.scenario).stem for s in suite.scenarios)}), "
-          f"{count} episodes")  # fmt: skip
+          f"sensors {', '.join(SENSORS)}, {count} episodes")  # fmt: skip
     print("   (scenarios chosen because prediction matters in them: a showcase, not the benchmark;")
     print("    the full one is `uptor-sim bench closed-loop --suite standard`)")
-    results = run_suite(suite, list(PREDICTORS), list(DROP_RATES), seeds, workers)
-    meta = {"suite": suite.name, "predictors": list(PREDICTORS), "drop_rates": list(DROP_RATES),
-            "seeds": list(range(seeds)), "workers": workers, "command": "uptor-sim demo"}  # fmt: skip
-    report = report_results(results, out_dir, meta)
+    results = run_suite(suite, PREDICTORS, DROP_RATES, seeds, workers, out_dir=out_dir, sensors=SENSORS, replace=True)
+    meta = {"suite": suite.name, "predictors": list(PREDICTORS), "sensors": list(SENSORS),
+            "drop_rates": list(DROP_RATES), "seeds": list(range(seeds)), "workers": workers,
+            "command": "uptor-sim demo"}  # fmt: skip
+    print_summary(write_outputs(results, out_dir, meta))
     plots = sorted(str(p) for p in out_dir.glob("*.png"))
+    report = out_dir / "report.md"
     return {"episodes": len(results), "report": str(report), "plots": plots, "results": str(out_dir / "results.json")}
 
 
 def _recording_stage(out_dir: Path) -> dict[str, Any]:
     """One UPTor episode recorded for rerun, and its top-down plot with the closest approach marked."""
-    from uptor_sim.cli.closed_loop import plot_trace, replay_episode
+    from uptor_sim.viz.plots import plot_trace
+    from uptor_sim.viz.rerun import record_episode
 
     name, predictor, seed = RECORDED
     print(f"\n== 4/4 recording: scenario {name!r} with the {predictor} predictor, seed {seed}")
     rrd = out_dir / f"{name}_{predictor}.rrd"
-    trace, scenario = replay_episode(name, predictor, seed, None, rrd)
-    plot = plot_trace(out_dir / f"{name}_{predictor}_topdown.png", trace, scenario, predictor, seed)
+    _, trace = record_episode(rrd, name, predictor, seed)
+    title = f"{trace.scenario.name}, {predictor} predictor, seed {seed}"
+    plot = plot_trace(out_dir / f"{name}_{predictor}_topdown.png", trace, title=title)
     closest = trace.closest_approach()
     print(f"   {len(trace.times_s)} steps, closest approach {closest.clearance_m:.2f} m at {closest.time_s:.1f} s")
     return {"rrd": str(rrd), "plot": str(plot), "closest_clearance_m": float(closest.clearance_m)}

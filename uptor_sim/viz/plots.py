@@ -40,6 +40,7 @@ __all__ = [
     "closest_approach",
     "plot_episode_topdown",
     "plot_forecast_strip",
+    "plot_trace",
 ]
 
 DPI = 100
@@ -311,6 +312,20 @@ def _draw_poses(axes: Axes, poses_2d: np.ndarray, edges: np.ndarray, color: str,
 def _slot_label(offset: int, rate_hz: float | None) -> str:
     """A strip column's time from the last observed frame: seconds when the rate is known, else frames."""
     return f"{offset / rate_hz:+.1f} s" if rate_hz else f"{offset:+d}"
+
+
+def plot_trace(path_png: str | Path, trace: EpisodeTrace, *, title: str | None = None) -> Path:
+    """:func:`plot_episode_topdown` of a recorded episode: its arena, goal, paths and closest approach."""
+    scenario = trace.scenario
+    return plot_episode_topdown(
+        path_png,
+        trace.robot_pose[:, :2],
+        list(trace.people_root_xy),
+        scenario.arena,
+        trace.closest_approach(),
+        goal_xy=(scenario.robot.goal.x, scenario.robot.goal.y),
+        title=title or scenario.name,
+    )
 
 
 def plot_forecast_strip(
