@@ -8,6 +8,7 @@ import pytest
 
 from uptor_sim.errors import ScenarioError
 from uptor_sim.sim.sensor import (
+    SENSOR_PRESETS,
     KeypointSensor,
     RayOccluder,
     SensorConfig,
@@ -202,10 +203,33 @@ def test_occlusion_leaves_geom_groups_unchanged() -> None:
     np.testing.assert_array_equal(occluder._model.geom_group, before)
 
 
+@pytest.mark.parametrize(
+    ("name", "seen"),
+    [("kinect-metrabs", [False, False, True, False]), ("ring-360", [True, False, True, False]),
+     ("full-view", [True, True, True, True])],
+)  # fmt: skip
+def test_all_round_presets_see_behind_the_robot(name: str, seen: list[bool]) -> None:
+    # behind at 4 m, behind the wall, ahead in the open, behind at 7 m (beyond ring-360's 6 m)
+    people, occluder = _occluding_scene([(-4.0, 0.0), (4.0, -3.0), (4.0, 3.0), (-7.0, 0.0)])
+    exact = {"preset": name, "drop_rate": 0.0, "joint_dropout": 0.0, "min_visible_joints": 1}
+    sensor = KeypointSensor(SensorConfig.from_spec(exact), np.random.default_rng(0), occluder)
+    assert sensor.capture(people, np.ones(4, dtype=bool), ORIGIN, 0.0).frame_valid.tolist() == seen
+
+
+def test_full_view_keeps_the_kinect_pipeline_and_removes_only_its_reach() -> None:
+    kinect, full = SensorConfig.preset("kinect-metrabs"), SensorConfig.preset("full-view")
+    reach = {"fov_deg", "vertical_fov_deg", "range_m", "occlusion"}
+    assert {k for k, v in full.model_dump().items() if kinect.model_dump()[k] != v} == reach
+    assert full.fov_deg == 360.0 and not full.occlusion and full.range_m >= 1000.0
+    ring = SensorConfig.preset("ring-360")
+    assert ring.fov_deg == 360.0 and ring.occlusion and ring.range_m < kinect.range_m
+    assert ring.drop_rate == kinect.drop_rate and ring.noise_sigma_m >= kinect.noise_sigma_m
+
+
 # --- configuration --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["perfect", "kinect-metrabs", "degraded"])
+@pytest.mark.parametrize("name", SENSOR_PRESETS)
 def test_presets_are_valid_and_ordered_by_quality(name: str) -> None:
     config = SensorConfig.preset(name)
     assert SensorConfig.from_spec(name) == config

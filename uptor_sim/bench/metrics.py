@@ -90,6 +90,14 @@ def _time_to_collision(offset: np.ndarray, relative_velocity: np.ndarray, cleara
     return np.where(clearance <= 0.0, 0.0, ttc)
 
 
+def _closed_by_robot(near: np.ndarray, robot_closes: np.ndarray) -> np.ndarray:
+    """``[T]`` the steps of each stay ``near`` a person (a run of True) that the robot brought about: it was
+    closing in faster than the person at the step the stay began."""
+    entries = near & ~np.concatenate([[False], near[:-1]])
+    stay = np.cumsum(entries) - 1  # index of the stay each step belongs to
+    return near & robot_closes[entries][np.maximum(stay, 0)] if entries.any() else near
+
+
 def social_metrics(states: EpisodeStates, success: bool, shortest_path_m: float, goal_xy: np.ndarray) -> SocialMetrics:
     """The social-navigation metrics of an episode; ``shortest_path_m`` is the static shortest way to the goal
     region (the cost-to-go field at the start less the goal tolerance)."""
@@ -138,6 +146,7 @@ def social_metrics(states: EpisodeStates, success: bool, shortest_path_m: float,
         np.take_along_axis(robot_closing, nearest, axis=1)[1:, 0]
         >= np.take_along_axis(person_closing, nearest, axis=1)[1:, 0]
     )
+    robot_near = {d: _closed_by_robot(nearest_gap < d, robot_closes) for d in NEAR_DISTANCES_M}
     near = {d: nearest_gap < d for d in NEAR_DISTANCES_M}
     return SocialMetrics(
         collision_fault=fault,
@@ -147,8 +156,8 @@ def social_metrics(states: EpisodeStates, success: bool, shortest_path_m: float,
         shortest_path_m=float(shortest_path_m),
         path_irregularity_rad_per_m=irregularity,
         time_not_moving_s=float(still.sum() * dt),
-        time_within_0_5m_robot_s=float((near[0.5] & robot_closes).sum() * dt),
-        time_within_0_5m_person_s=float((near[0.5] & ~robot_closes).sum() * dt),
-        time_within_1_2m_robot_s=float((near[1.2] & robot_closes).sum() * dt),
-        time_within_1_2m_person_s=float((near[1.2] & ~robot_closes).sum() * dt),
+        time_within_0_5m_robot_s=float(robot_near[0.5].sum() * dt),
+        time_within_0_5m_person_s=float((near[0.5] & ~robot_near[0.5]).sum() * dt),
+        time_within_1_2m_robot_s=float(robot_near[1.2].sum() * dt),
+        time_within_1_2m_person_s=float((near[1.2] & ~robot_near[1.2]).sum() * dt),
     )
