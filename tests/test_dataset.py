@@ -52,7 +52,7 @@ def walking_clip(rate_hz: float, duration_s: float, *, speed_m_s: float = 1.3, t
 
 
 def test_protocols_are_as_designed() -> None:
-    assert set(PROTOCOLS) == {"cmu-paper", "nav-2s", "darko"}
+    assert set(PROTOCOLS) == {"cmu-paper", "cmu-paper31", "nav-2s", "darko"}
     paper, nav, darko = (get_protocol(n) for n in ("cmu-paper", "nav-2s", "darko"))
     assert (paper.rate_hz, paper.observed, paper.predicted, paper.sources) == (10.0, 5, 10, ("cmu",))
     assert (nav.rate_hz, nav.observed, nav.predicted, nav.skeleton) == (10.0, 10, 20, "nav17")

@@ -1,4 +1,4 @@
-"""``uptor-sim bench forecast``: UPTor forward latency, parameter counts and training throughput on the CPU."""
+"""``uptor-sim bench forecast``: UPTor forward and end-to-end latency, parameter counts and training throughput."""
 
 from __future__ import annotations
 
@@ -110,6 +110,51 @@ def _training(model: Any, shape: tuple[int, int], args: argparse.Namespace, gene
     return {"batch": TRAIN_BATCH, "step_ms": step_ms, "windows_per_s": TRAIN_BATCH / step_ms * 1e3, "steps": len(runs)}
 
 
+def _walker_history(skeleton: Any) -> Any:
+    """One person walking at 1.3 m/s for 1 s at 10 Hz: the input of an end-to-end prediction."""
+    import numpy as np
+
+    from uptor_sim.forecast.predictor import History
+
+    rng = np.random.default_rng(0)
+    pose = rng.normal(0.0, 0.3, (skeleton.num_joints, 3)) + np.array([0.0, 0.0, 1.0])
+    times = np.arange(10) * DT_S
+    keypoints = pose[None, None] + (times[:, None, None] * np.array([1.3, 0.0, 0.0]))[None]
+    return History(keypoints.astype(np.float32), times[None], np.ones((1, 10), bool), skeleton)
+
+
+def _end_to_end(args: argparse.Namespace, generator: Any) -> dict[str, Any]:
+    """``load_predictor("default").predict(history)`` at batch 1, preprocessing included, against a forward pass
+    of a paper-size ``torch.nn.Transformer`` (d 544, 3 + 3 layers, ff 2048), in alternating rounds."""
+    import torch
+
+    from uptor_sim.forecast.predictor import load_predictor
+
+    predictor = load_predictor("default")
+    history = _walker_history(predictor.skeleton)
+    horizon_s = predictor.protocol.horizon_s
+    torch.manual_seed(args.seed)
+    reference = torch.nn.Transformer(
+        d_model=544, nhead=8, num_encoder_layers=3, num_decoder_layers=3, dim_feedforward=2048, batch_first=True
+    ).eval()
+    source = torch.randn(1, predictor.protocol.observed, 544, generator=generator)
+    target = torch.randn(1, predictor.protocol.predicted, 544, generator=generator)
+    cases = {
+        "predict_default_batch1": lambda: predictor.predict(history, horizon_s),
+        "torch_transformer_paper_size": lambda: reference(source, target),
+    }
+    runs: dict[str, list[float]] = {name: [] for name in cases}
+    with torch.inference_mode():
+        for round_ in range(ROUNDS):
+            for name, fn in cases.items():
+                runs[name] += _timed(
+                    fn, args.seconds / ROUNDS, -(-args.min_runs // ROUNDS), warmup=10 if round_ == 0 else 2
+                )
+    summary = {name: _summary(durations) for name, durations in runs.items()}
+    ratio = summary["predict_default_batch1"]["median_ms"] / summary["torch_transformer_paper_size"]["median_ms"]
+    return {**summary, "ratio": ratio, "checkpoint": str(predictor.checkpoint.path)}
+
+
 def _bench(args: argparse.Namespace) -> int:
     import torch
 
@@ -133,6 +178,7 @@ def _bench(args: argparse.Namespace) -> int:
             for name, summary in _latency(models, batch, shape, args, generator).items()
         ]
         training = {name: _training(models[name], SHAPES["nav-2s"], args, generator) for name in CONFIGS}
+        end_to_end = _end_to_end(args, generator)
     finally:
         torch.set_num_threads(threads)
     median = {(r["config"], r["protocol"], r["batch"]): r["median_ms"] for r in latency}
@@ -152,12 +198,14 @@ def _bench(args: argparse.Namespace) -> int:
             for name, m in models.items()
         },
         "latency": latency,
+        "end_to_end": end_to_end,
         "training": training,
         "ratio_compact_over_paper": ratios,
         "targets": {
             "compact_nav2s_batch1_ms": compact_ms,
             "compact_at_most_3_ms": compact_ms <= TARGET_COMPACT_MS,
             "compact_at_most_quarter_of_paper": ratios["nav-2s/batch1"] <= TARGET_RATIO,
+            "predict_over_transformer": end_to_end["ratio"],
         },
     }
     args.out.mkdir(parents=True, exist_ok=True)
@@ -196,5 +244,13 @@ def _report(result: dict) -> str:
         f"{'met' if t['compact_at_most_3_ms'] else 'NOT met'}; compact/paper "
         f"{result['ratio_compact_over_paper']['nav-2s/batch1']:.3f} <= {TARGET_RATIO}: "
         f"{'met' if t['compact_at_most_quarter_of_paper'] else 'NOT met'} (1-min load average {load:.2f})"
+    )
+    e2e = result["end_to_end"]
+    predict, reference = e2e["predict_default_batch1"], e2e["torch_transformer_paper_size"]
+    lines.append(
+        f"end to end: load_predictor('default').predict(history), 1 person, {predict['median_ms']:.2f} ms median "
+        f"({predict['p10_ms']:.2f}-{predict['p90_ms']:.2f}); torch.nn.Transformer d 544, 3+3 layers, ff 2048: "
+        f"{reference['median_ms']:.2f} ms ({reference['p10_ms']:.2f}-{reference['p90_ms']:.2f}); "
+        f"ratio {e2e['ratio']:.3f} (aim <= {TARGET_RATIO})"
     )
     return "\n".join(lines)

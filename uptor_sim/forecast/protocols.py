@@ -61,6 +61,7 @@ PROTOCOLS: dict[str, Protocol] = {
     p.name: p
     for p in (
         Protocol("cmu-paper", 10.0, 5, 10, ("cmu",), "nav17", description="CMU locomotion, as the UPTor paper"),
+        Protocol("cmu-paper31", 10.0, 5, 10, ("cmu",), "cmu31", description="cmu-paper on the 31-joint CMU skeleton"),
         Protocol("nav-2s", 10.0, 10, 20, ("cmu", "bandai"), "nav17", description="all locomotion sources"),
         Protocol("darko", 16.0, 15, 30, ("darko",), "darko30", locomotion_only=False, description="DARKO data"),
     )

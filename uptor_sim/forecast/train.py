@@ -1,11 +1,12 @@
 """Training UPTor on a protocol's windows: seeded, resumable, validated every epoch, best and last checkpoints.
 
-``out/last.pt`` carries the optimiser, schedule and random states so that
-``resume=True`` continues where a run stopped; ``out/best.pt`` is the epoch with
-the lowest validation score (the mean L2 error on held-out training clips, clean
-and with 30 % of the observed frames dropped). ``out/log.jsonl`` has one line per
-epoch. The held-out clips come from the training split: the test split is never
-read here.
+``out/last.pt`` carries the optimiser, step, elapsed time and random states so
+that ``resume=True`` continues where a run stopped; ``out/best.pt`` is the epoch with
+the lowest validation score (the mean L2 error on the validation clips of the split
+scheme, clean and with 30 % of the observed frames dropped), with the spread head's
+calibration fitted on the same windows. ``out/log.jsonl`` has one line per epoch.
+Training clips are ``train`` under the scheme and under the trial split; test clips
+are never read here.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ class TrainSettings:
     motion_transform: bool = True
     use_graph: bool = True
     stride: int = 1
+    val_stride: int = 2  # frames between validation windows
     val_fraction: float = 0.1  # share of the given training clips held out when no validation clips are given
     scheme: str = "subjects"  # split scheme: train on its train part (minus the trial split's test), select on val
     sensors: tuple[dict[str, Any], ...] = ()  # sensor presets (SensorParams fields) that training windows pass through
@@ -110,11 +112,12 @@ def git_commit(cwd: Path | None = None) -> str:
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
-def _schedule(step: int, total: int, warmup: int) -> float:
-    """Linear warm-up, then cosine decay to 5 % of the peak learning rate."""
+def _schedule(step: int, total: int, warmup: int, time_progress: float = 0.0) -> float:
+    """Linear warm-up, then cosine decay to 5 % of the peak learning rate over the steps or, when a time budget
+    binds first, over the time (``time_progress``: share of the budget used), so a budget still ends decayed."""
     if step < warmup:
         return (step + 1) / warmup
-    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    progress = min(1.0, max((step - warmup) / max(1, total - warmup), time_progress))
     return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
@@ -216,7 +219,7 @@ def _datasets(
         motion_transform=settings.motion_transform,
     )
     val_set = ForecastDataset(
-        val_clips, protocol, stride=1, seed=settings.seed, motion_transform=settings.motion_transform
+        val_clips, protocol, stride=settings.val_stride, seed=settings.seed, motion_transform=settings.motion_transform
     )
     return train_set, val_set
 
@@ -252,10 +255,8 @@ def train(
     if settings.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, settings.max_steps_per_epoch)
     total_steps = steps_per_epoch * settings.epochs
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimiser, lambda s: _schedule(s, total_steps, min(settings.warmup_steps, total_steps // 4 + 1))
-    )
-    start_epoch, best_score, log = 0, math.inf, []
+    warmup = min(settings.warmup_steps, total_steps // 4 + 1)
+    start_epoch, best_score, log, step, spent_s = 0, math.inf, [], 0, 0.0
     if resume and last_path.is_file():
         previous = load_checkpoint(last_path, expected_protocol=protocol)
         state = previous.train_state
@@ -263,9 +264,9 @@ def train(
             raise CheckpointError(f"{last_path}: cannot resume: it was written by a run with other settings")
         model.load_state_dict(previous.model.state_dict())
         optimiser.load_state_dict(state["optimiser"])
-        scheduler.load_state_dict(state["scheduler"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best_score, log = state["epoch"] + 1, state["best_score"], list(state["log"])
+        step, spent_s = int(state["step"]), float(state["trained_s"])
     commit = git_commit()
     meta_base = {
         "settings": settings.to_dict(),
@@ -279,7 +280,7 @@ def train(
         "parameters": model.count_parameters(),
     }
     budget_s = settings.time_budget_min * 60.0 if settings.time_budget_min else math.inf
-    started, stopped_early = time.monotonic(), False
+    started, stopped_early = time.monotonic() - spent_s, False
     for epoch in range(start_epoch, settings.epochs):
         model.train()
         train_set.set_epoch(epoch)
@@ -300,12 +301,14 @@ def train(
             loss = l2_loss(pred, batch.target, batch.target_valid)
             if scale is not None and settings.spread_weight > 0:
                 loss = loss + settings.spread_weight * scale_loss(scale, pred, batch.target)
+            lr = settings.lr * _schedule(step, total_steps, warmup, (time.monotonic() - started) / budget_s)
+            for group in optimiser.param_groups:
+                group["lr"] = lr
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             optimiser.step()
-            scheduler.step()
-            epoch_loss, steps = epoch_loss + loss.item(), steps + 1
+            epoch_loss, steps, step = epoch_loss + loss.item(), steps + 1, step + 1
             bar.update(1)
             bar.set_postfix(loss=f"{epoch_loss / steps:.4f}")
             if time.monotonic() - started > budget_s:
@@ -317,7 +320,7 @@ def train(
             "epoch": epoch,
             "train_loss": epoch_loss / max(steps, 1),
             "steps": steps,
-            "lr": scheduler.get_last_lr()[0],
+            "lr": optimiser.param_groups[0]["lr"],
             "windows_per_s": steps * settings.batch_size / max(time.monotonic() - epoch_start, 1e-9),
             **{f"val_{k}": v for k, v in val.items()},
         }
@@ -336,7 +339,8 @@ def train(
         train_state = {
             "settings": settings.to_dict(),
             "optimiser": optimiser.state_dict(),
-            "scheduler": scheduler.state_dict(),
+            "step": step,
+            "trained_s": time.monotonic() - started,
             "torch_rng": torch.get_rng_state(),
             "epoch": epoch,
             "best_score": best_score,
