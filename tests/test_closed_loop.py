@@ -141,6 +141,41 @@ def test_seed_jitter_and_drop_rate_make_the_episode_scenario(data_root: Path) ->
         episode_scenario(base, 0, 0.9)  # beyond what the sensor's burst length allows
 
 
+class _Steps:
+    """A recorder that keeps what run_episode hands it."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def begin(self, scenario: object) -> None:
+        self.calls.append(("begin", scenario))
+
+    def record(self, step: int, observation: dict, info: dict, plan: object) -> None:
+        self.calls.append(("record", step, plan is None))
+
+    def end(self, result: object) -> None:
+        self.calls.append(("end", result))
+
+
+def test_episode_records_its_sensor_planner_and_social_metrics_and_feeds_a_recorder(data_root: Path) -> None:
+    recorder = _Steps()
+    result = run_episode("standing_person", "oracle", 1, sensor="ring-360", time_limit_s=12.0, recorder=recorder)
+    assert (result.sensor, result.planner) == ("ring-360", "sampling")
+    assert run_episode("standing_person", "none", 1, time_limit_s=1.0).sensor == "scenario"
+    (begin, scenario), *steps, (end, last) = recorder.calls
+    assert begin == "begin" and scenario.sensor.fov_deg == 360.0 and end == "end" and last is result
+    assert steps == [("record", k, k == result.steps) for k in range(result.steps + 1)]
+    assert result.success and result.collision_fault == "none" and math.isnan(result.contact_speed_mps)
+    assert result.shortest_path_m == pytest.approx(7.0 - 0.3, abs=0.15)  # the straight way, less the tolerance
+    assert 0.0 < result.spl <= 1.0 and result.spl == pytest.approx(result.shortest_path_m / result.path_length_m)
+    near = result.time_within_0_5m_robot_s + result.time_within_0_5m_person_s
+    assert near == pytest.approx(result.intrusion_time_s)
+    assert result.time_within_1_2m_robot_s + result.time_within_1_2m_person_s >= near
+    assert result.min_ttc_s > 0.0 and result.path_irregularity_rad_per_m >= 0.0
+    record = result.to_dict()
+    assert EpisodeResult.from_dict(record).to_dict() == record
+
+
 def test_every_suite_scenario_loads_and_unknown_suites_are_refused(data_root: Path) -> None:
     for name in ("standard", "tiny"):
         for entry in load_suite(name).scenarios:
