@@ -199,6 +199,10 @@ def _parse_values(path: Path, body: str, first_line: int, num_frames: int, num_c
     """The ``[T, C]`` channel values, with the line of any malformed row in the error."""
     if num_channels == 0:
         raise _fail(path, None, "the hierarchy declares no channels")
+    lines = body.count("\n") + 1  # checked before parsing: a huge Frames count must not size any allocation
+    if num_frames > lines:
+        raise _fail(path, first_line - 2, f"Frames: declares {num_frames} frames, found at most {lines} lines of "
+                                          "motion data (truncated file or wrong count)")  # fmt: skip
     try:
         values = np.loadtxt(io.StringIO(body), dtype=np.float64, ndmin=2, max_rows=num_frames + 1)
     except ValueError as exc:
@@ -256,56 +260,82 @@ def _rotate_columns(rot: np.ndarray, axis: int, cos: np.ndarray, sin: np.ndarray
     rot[:, :, k] = cos * col_k - sin * col_j
 
 
-def _local_translations(motion: BvhMotion, values_t: np.ndarray) -> np.ndarray:
-    """``[N, 3, T]`` local translation: the OFFSET, with each position channel replacing its axis."""
-    nodes = motion.joints
-    offsets = np.asarray([n.offset for n in nodes], dtype=np.float64)
-    translation = np.repeat(offsets[:, :, None], values_t.shape[1], axis=2)
+def _position_channels(motion: BvhMotion) -> np.ndarray:
+    """``[N, 3]`` the value column of each node's position channel per axis (-1 for none)."""
+    columns = np.full((len(motion.joints), 3), -1)
     col = 0
-    for n, node in enumerate(nodes):
+    for n, node in enumerate(motion.joints):
         for name in node.channels:
             if name.endswith("position"):
-                translation[n, _AXES[name[0]]] = values_t[col]
+                columns[n, _AXES[name[0]]] = col
             col += 1
+    return columns
+
+
+def _local_translations(offsets: np.ndarray, columns: np.ndarray, values_t: np.ndarray) -> np.ndarray:
+    """``[n, 3, T]`` (or ``[n, 3, 1]`` when no node moves): the OFFSET, each position channel replacing its axis."""
+    if (columns < 0).all():
+        return offsets[:, :, None]
+    translation = np.repeat(offsets[:, :, None], values_t.shape[1], axis=2)
+    node, axis = np.nonzero(columns >= 0)
+    translation[node, axis] = values_t[columns[node, axis]]
     return translation
 
 
-def forward_kinematics(motion: BvhMotion) -> np.ndarray:
-    """Global positions ``[T, N, 3]`` of every node (End Sites included), in the file's units and axes.
+def forward_kinematics(
+    motion: BvhMotion, *, end_sites: bool = True, trig_dtype: type[np.floating] = np.float64
+) -> np.ndarray:
+    """Global positions ``[T, N, 3]`` of every node in the file's units and axes (End Sites 0 without ``end_sites``).
 
     One batched step per tree depth, with time as the contiguous last axis: a node's rotation is its
     parent's right-multiplied by the elementary rotations of its channels in order (two-column updates).
+    Only the rotations some wanted child depends on are computed (a leaf's rotation moves only its End Site).
+    ``trig_dtype=np.float32`` takes sines and cosines in single precision (SIMD, about 20x faster; errors near
+    1e-7 relative, below a float32 output's resolution); the composition is float64 either way.
     """
-    parents = np.asarray([n.parent for n in motion.joints])
+    nodes_ = motion.joints
+    parents = np.asarray([n.parent for n in nodes_])
+    wanted = np.asarray([end_sites or not n.end_site for n in nodes_])
     depth = np.zeros(len(parents), dtype=np.int64)
     for n, p in enumerate(parents):
         depth[n] = depth[p] + 1 if p >= 0 else 0
+    rotated = np.zeros(len(parents), dtype=bool)  # whose rotation a wanted child needs
+    rotated[parents[(parents >= 0) & wanted]] = True
     values_t = np.ascontiguousarray(motion.values.T)
     columns, axes = _rotation_channels(motion)
-    angles = np.deg2rad(values_t[np.maximum(columns, 0)]) * (columns >= 0)[..., None]  # [N, slots, T]
-    cos, sin = np.cos(angles), np.sin(angles)
-    translation = _local_translations(motion, values_t)
-    num_nodes, _, num_frames = translation.shape
-    rot = np.empty((num_nodes, 3, 3, num_frames))
-    pos = np.empty((num_nodes, 3, num_frames))
+    columns[~rotated] = -1
+    columns[(columns >= 0) & ~values_t.any(axis=1)[np.maximum(columns, 0)]] = -1  # always 0 degrees: the identity
+    offsets = np.asarray([n.offset for n in nodes_], dtype=np.float64)
+    moves = _position_channels(motion)
+    num_nodes, num_frames = len(nodes_), values_t.shape[1]
+    pos = np.zeros((num_nodes, 3, num_frames))
+    in_level = np.zeros(num_nodes, dtype=np.int64)  # each node's index among the nodes of its depth
     for level in range(int(depth.max()) + 1):
-        nodes = np.flatnonzero(depth == level)
+        nodes = np.flatnonzero((depth == level) & wanted)
+        if not nodes.size:
+            break
+        in_level[nodes] = np.arange(nodes.size)
         if level == 0:
             level_rot = np.broadcast_to(np.eye(3)[None, :, :, None], (nodes.size, 3, 3, num_frames)).copy()
-            level_pos = translation[nodes]
+            level_pos = _local_translations(offsets[nodes], moves[nodes], values_t) + np.zeros((1, 1, num_frames))
         else:
-            level_rot = rot[parents[nodes]]
-            level_pos = pos[parents[nodes]] + np.einsum("nikt,nkt->nit", level_rot, translation[nodes])
+            level_rot = level_rot[in_level[parents[nodes]]]  # the parents are the previous level's nodes
+            translation = _local_translations(offsets[nodes], moves[nodes], values_t)
+            level_pos = pos[parents[nodes]] + np.einsum("nikt,nkt->nit", level_rot, translation)
         for slot in range(columns.shape[1]):
             for axis in range(3):
                 sel = np.flatnonzero((columns[nodes, slot] >= 0) & (axes[nodes, slot] == axis))
+                if not sel.size:
+                    continue
+                angle = np.deg2rad(values_t[columns[nodes[sel], slot]].astype(trig_dtype))[:, None]  # [n, 1, T]
+                cos, sin = np.cos(angle), np.sin(angle)
                 if sel.size == nodes.size:
-                    _rotate_columns(level_rot, axis, cos[nodes, slot, None], sin[nodes, slot, None])
-                elif sel.size:
+                    _rotate_columns(level_rot, axis, cos, sin)
+                else:
                     chunk = level_rot[sel]
-                    _rotate_columns(chunk, axis, cos[nodes[sel], slot, None], sin[nodes[sel], slot, None])
+                    _rotate_columns(chunk, axis, cos, sin)
                     level_rot[sel] = chunk
-        rot[nodes], pos[nodes] = level_rot, level_pos
+        pos[nodes] = level_pos
     return pos.transpose(2, 0, 1)
 
 
@@ -404,10 +434,12 @@ def load_bvh(path: str | Path, *, units_m: float | None = None, drop_tpose: bool
     if drop_tpose if drop_tpose is not None else (kind is not None and kind.has_tpose and _is_tpose(values, motion)):
         values = values[1:]
     motion = BvhMotion(motion.path, motion.joints, values, motion.frame_time_s)
-    positions = forward_kinematics(motion)
-    unit = _check_scale(path, positions, units_m if units_m is not None else (kind.units_m if kind else None))
+    positions = forward_kinematics(motion, end_sites=False, trig_dtype=np.float32)  # joints come out float32
+    given_unit_m = units_m if units_m is not None else (kind.units_m if kind else None)
+    unit = _check_scale(path, positions[:, joint_nodes], given_unit_m)
     keep = [n for n in joint_nodes if motion.joints[n].name not in (kind.drop_nodes if kind else ())]
-    joints = (positions[:, keep] @ Y_UP_TO_Z_UP.T) * unit
+    kept = positions.transpose(1, 2, 0)[keep] * unit  # [J, 3, T]: contiguous rows of the FK's own layout
+    joints = np.stack((kept[:, 0], -kept[:, 2], kept[:, 1]), axis=-1).transpose(1, 0, 2)  # Y_UP_TO_Z_UP, exactly
     if kind is not None:
         skeleton = get_skeleton(kind.skeleton)
     else:
