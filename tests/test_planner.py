@@ -366,6 +366,9 @@ def test_visibility_map_sees_the_field_of_view_but_not_behind_walls_or_people() 
     assert at(0.0, 0.2)  # the robot's own footprint
     near = vis.near_unseen(1.0, 0.5, 0.5)
     assert bool(vis.lookup(near, np.array([2.6, 1.5]))) and not bool(vis.lookup(near, np.array([3.0, 0.0])))
+    hidden = vis.near_unseen(1.0, 0.5, 0.5, within_view=True)  # only what is hidden inside the view counts
+    assert bool(vis.lookup(hidden, np.array([2.6, 1.5]))) and not bool(vis.lookup(hidden, np.array([-1.0, 0.0])))
+    assert bool(vis.lookup(near, np.array([-1.0, 0.0])))
     assert np.all(vis.seen_empty(np.array([[3.0, 0.0], [3.0, 1.9]]), np.array([0.3, 0.3]), 1.0, np.zeros((0, 2)))
                   == [True, False])  # fmt: skip
 

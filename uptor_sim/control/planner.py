@@ -122,6 +122,7 @@ class PlannerConfig(BaseModel):
     still_window_s: float = Field(0.6, gt=0, description="history span over which that speed is measured")
     forecast_spread: bool = Field(True, description="inflate bodies by the forecast's radius90, where it has one")
     spread_scale: float = Field(1.0, ge=0, description="factor on radius90 before it inflates the bodies")
+    spread_max_m: float = Field(0.5, ge=0, description="largest inflation a forecast's spread gives a joint")
     joint_validity: bool = Field(
         False, description="hand the forecaster the sensor's per-joint validity instead of filling missing joints"
     )
@@ -661,7 +662,7 @@ class HumanAwareController:
         violation = np.maximum(cfg.hard_margin_m - nearest, 0.0).sum(axis=1)
         violation += np.maximum(cfg.static_hard_margin_m - static, 0.0).sum(axis=1)
         feasible = violation == 0.0
-        overrun = np.where(feasible, self._unseen_overrun(np.array([x, y]), yaw, xy, commands), np.inf)
+        overrun = np.where(feasible, self._unseen_overrun(np.array([x, y]), xy, commands), np.inf)
         chosen = feasible & (overrun <= overrun.min(initial=np.inf))  # stop before unseen space, or brake hardest
         score = np.where(chosen, cost, np.inf) if feasible.any() else violation + 1e-6 * (cost - cost.min())
         best = int(np.argmin(score))
@@ -695,7 +696,9 @@ class HumanAwareController:
         forecast = self.forecaster.forecast(observation, info, self.clock_s, times_s)
         fixed = not cfg.forecast_spread or forecast.radius_m is None
         shape = forecast.keypoints.shape[:3]
-        spread = np.zeros(shape, np.float32) if fixed else np.asarray(forecast.radius_m, np.float32) * cfg.spread_scale
+        spread = np.zeros(shape, np.float32)
+        if not fixed:
+            spread = np.minimum(np.asarray(forecast.radius_m, np.float32) * cfg.spread_scale, cfg.spread_max_m)
         forecast = forecast.with_radius(spread)
         seen_empty = None
         if self.visibility is not None:
@@ -708,22 +711,23 @@ class HumanAwareController:
 
         return self._tracks.update(forecast, self.clock_s, seen_empty), fixed
 
-    def _unseen_overrun(self, robot_xy: np.ndarray, yaw: float, xy: np.ndarray, commands: np.ndarray) -> np.ndarray:
+    def _unseen_overrun(self, robot_xy: np.ndarray, xy: np.ndarray, commands: np.ndarray) -> np.ndarray:
         """``[C]`` how far (m) each candidate's next speed would carry the robot into unseen space near its
         rollout before it could stop (0 for those that stop in time).
 
         Along each rollout, the first step where the robot's body plus ``unseen_margin_m`` would overlap
-        open space ahead of the robot (now) that was not in view for ``visibility_memory_s`` bounds the
-        distance it may need to stop: one control step at the next speed plus braking at the acceleration
-        limit. Unseen space behind the robot does not count; speeds up to ``unseen_min_speed_mps`` always
-        pass, so the robot creeps past what it cannot see rather than freezing.
+        open space inside the sensor's field of view that was hidden (behind walls, obstacles or people)
+        for the last ``visibility_memory_s`` bounds the distance it may need to stop: one control step at
+        the next speed plus braking at the acceleration limit. Space outside the field of view (beside and
+        behind the robot) does not count; speeds up to ``unseen_min_speed_mps`` always pass, so the robot
+        creeps past what it cannot see rather than freezing.
         """
         count = len(xy)
         if self.visibility is None:
             return np.zeros(count)
         cfg, vis = self.config, self.visibility
         reach_m = cfg.robot_radius_m + cfg.unseen_margin_m
-        near = vis.near_unseen(self.clock_s, cfg.visibility_memory_s, reach_m, ahead_of=(robot_xy, yaw))
+        near = vis.near_unseen(self.clock_s, cfg.visibility_memory_s, reach_m, within_view=True)
         unseen = np.concatenate([np.full((count, 1), bool(vis.lookup(near, robot_xy))), vis.lookup(near, xy)], axis=1)
         travelled = np.cumsum(np.abs(commands[..., 0]), axis=1) * self.dt_s  # [C, T] path length to each step
         travelled = np.concatenate([np.zeros((count, 1)), travelled], axis=1)

@@ -47,6 +47,7 @@ class VisibilityMap:
     def reset(self) -> None:
         """Nothing seen yet."""
         self.last_seen_s = np.full(self.shape, -np.inf)
+        self._in_fov = np.zeros(self.shape, bool)
 
     def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest cell indices of ``xy [..., 2]`` (clipped to the grid) and whether they lie on it."""
@@ -79,8 +80,8 @@ class VisibilityMap:
         rays = len(self._ray_offsets)
         ray = np.rint((bearing - self._ray_offsets[0]) / (self._ray_offsets[1] - self._ray_offsets[0])).astype(np.int64)
         ray = ray % rays if self.sensor.fov_deg >= 360.0 else np.clip(ray, 0, rays - 1)
-        in_fov = np.abs(bearing) <= math.radians(self.sensor.fov_deg) / 2 + 1e-9
-        seen = in_fov & (distance <= free_m[ray] + 0.5 * self.resolution_m)
+        self._in_fov = np.abs(bearing) <= math.radians(self.sensor.fov_deg) / 2 + 1e-9
+        seen = self._in_fov & (distance <= free_m[ray] + 0.5 * self.resolution_m)
         own = np.hypot(*np.moveaxis(self.centres - robot_xy, -1, 0)) <= robot_radius_m
         self.last_seen_s[seen | own] = now_s
 
@@ -88,15 +89,13 @@ class VisibilityMap:
         """``[X, Y]`` cells of open space not in view for longer than ``memory_s``."""
         return (now_s - self.last_seen_s > memory_s) & ~self.blocked
 
-    def near_unseen(
-        self, now_s: float, memory_s: float, radius_m: float, ahead_of: tuple[np.ndarray, float] | None = None
-    ) -> np.ndarray:
+    def near_unseen(self, now_s: float, memory_s: float, radius_m: float, within_view: bool = False) -> np.ndarray:
         """``[X, Y]`` cells within ``radius_m`` of open space not seen for ``memory_s`` (a dilation of it);
-        with ``ahead_of = (xy, heading_rad)``, only of the unseen space ahead of that point."""
+        ``within_view`` keeps only the unseen space inside the field of view of the last :meth:`observe`
+        (hidden behind something, or beyond the range), not the space outside it (beside and behind)."""
         unseen = self.unseen(now_s, memory_s)
-        if ahead_of is not None:
-            xy, heading = ahead_of
-            unseen &= (self.centres - xy) @ np.array([math.cos(heading), math.sin(heading)]) > 0.0
+        if within_view:
+            unseen &= self._in_fov
         reach = math.ceil(radius_m / self.resolution_m)
         di, dj = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1), indexing="ij")
         disk = np.hypot(di, dj) * self.resolution_m <= radius_m
