@@ -25,3 +25,11 @@ class DataNotFoundError(UptorSimError, FileNotFoundError):
 
 class SweepError(UptorSimError, ValueError):
     """A benchmark sweep cannot run or resume as asked: its output folder, its stored records, its tasks."""
+
+
+class ConfigError(UptorSimError, ValueError):
+    """An argument or setting is of the wrong type or outside its range; the message names it and what it takes."""
+
+
+class ActionError(UptorSimError, ValueError):
+    """An environment action is not a finite real vector of the action space's shape."""

@@ -24,7 +24,7 @@ from gymnasium import spaces
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from uptor_sim.control.geometry import vertical_segment_distance
-from uptor_sim.errors import ScenarioError, UptorSimError
+from uptor_sim.errors import ActionError, ConfigError, ScenarioError, UptorSimError
 from uptor_sim.sim.humans import People
 from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, Robot
 from uptor_sim.sim.scenario import Scenario, load_scenario, random_scenario
@@ -46,6 +46,26 @@ DETECTION_RGBA = np.array([1.0, 0.9, 0.1, 1.0], dtype=np.float32)
 RANDOM_PEOPLE_CAPACITY = 8  # info rows per person for random scenarios (the generator draws at most 5 people)
 _TIME_EPS_S = 1e-9
 _REWARD_TERMS = ("progress", "collision", "wall_collision", "clearance", "time", "goal")
+SPLITS = ("train", "test")
+
+
+def _check_count(name: str, value: object) -> None:
+    """``value`` must be an int >= 1 (a bool is not a count)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ConfigError(f"{name}: expected a whole number >= 1, found {value!r}")
+
+
+def _command(action: object) -> np.ndarray:
+    """The action as a float64 ``[2]`` vector; any other shape, a non-real dtype or a non-finite value is refused."""
+    array = np.asarray(action)
+    if array.shape != (2,):
+        raise ActionError(f"action: expected shape (2,) (v, omega in [-1, 1]), found shape {array.shape}")
+    if array.dtype.kind not in "fiu":  # bool, complex, strings and objects are not commands
+        raise ActionError(f"action: expected real numbers, found dtype {array.dtype}")
+    command = array.astype(np.float64)
+    if not np.isfinite(command).all():
+        raise ActionError(f"action: expected finite values, found {command.tolist()}")
+    return command
 
 
 class RewardConfig(BaseModel):
@@ -68,7 +88,22 @@ class RewardConfig(BaseModel):
 class HumanNavEnv(gym.Env):
     """Reach the goal without touching anyone, leaving people room, from a noisy view of their bodies.
 
-    Observation (``Dict``; float32 unless noted; zero where missing, never NaN):
+    ## Description
+    A differential-drive robot (``assets/robots/diffdrive.xml``, a 0.35 m radius chassis) drives across a
+    MuJoCo arena among people who replay real motion capture (one capsule per bone). It sees them only
+    through a simulated keypoint sensor (field of view, occlusion, noise, drops, latency). Each ``step``
+    applies one command for one control period (``1 / control_rate_hz``, 0.1 s by default) of physics.
+    ``docs/environment.md`` has the full specification, frames and timings.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: normalised ``(v, omega)``. ``v = a0 * max_speed_mps`` for ``a0 >= 0``,
+    ``a0 * max_reverse_speed_mps`` below; ``omega = a1 * max_angular_speed_radps``; the robot's speed and
+    acceleration limits then apply. An action of another shape, a bool, complex or string dtype, or a
+    non-finite value raises :class:`~uptor_sim.errors.ActionError`.
+
+    ## Observation Space
+    ``Dict`` (float32 unless noted; zero where missing, never NaN), with ``K = max_people``,
+    ``H = history_len``, ``J`` = 17 (nav17) or the native skeleton's joints:
       ``robot [6]`` x m, y m, cos yaw, sin yaw, v m/s, omega rad/s (world frame, measured);
       ``goal [2]`` goal position in the robot frame (x forward, y left), m;
       ``keypoints [K, H, J, 3]`` world-frame joints of up to K tracked people over the last H sensor
@@ -76,8 +111,44 @@ class HumanNavEnv(gym.Env):
       ``ages_s [K, H]`` how long ago each frame was captured (history slots no frame has reached yet
       continue the sensor's nominal schedule backwards, invalid); ``track_ids [K]`` int64, -1 for an empty slot.
       Slots hold the tracks seen in the history, nearest first (by the latest valid view of each).
-    Action: ``Box(-1, 1, (2,))`` normalised (v, omega): v = a0 * max speed (a0 >= 0) or a0 * max reverse
-    speed (a0 < 0), omega = a1 * max angular speed; the robot's acceleration limits then apply.
+
+    ## Rewards
+    The sum of the terms of :class:`RewardConfig` (each reported in ``info["reward_terms"]``):
+    ``progress`` (+1 per metre the goal distance shrank), ``collision`` (-10 on touching a person),
+    ``wall_collision`` (-5 on touching a wall or obstacle), ``clearance`` (-2 per metre under the 0.5 m
+    comfort distance, per second), ``time`` (-0.1 per second) and ``goal`` (+10 on arrival).
+
+    ## Starting State
+    The scenario's robot start pose at rest; people at their clips' poses at sim time 0 (a clip with a
+    positive ``time_offset_s`` starts later, a negative one mid-clip). Without a fixed scenario, each
+    ``reset`` draws one with :func:`~uptor_sim.sim.scenario.random_scenario` from ``np_random``;
+    ``reset(options={"scenario": ...})`` or ``{"kind": ..., "split": ...}`` choose per episode.
+
+    ## Episode End
+    Terminated when the robot is within ``goal_tolerance_m`` of the goal, or touches a person, a wall or an
+    obstacle. Truncated at the scenario's ``time_limit_s``.
+
+    ## Information
+    ``info`` holds the ground truth for evaluation and for oracle predictors: ``time_s``, ``robot_pose``,
+    ``robot_velocity``, ``goal_distance_m``, ``goal_reached``, ``num_people``, ``people_active``,
+    ``people_keypoints`` (true nav17 joints), ``people_future`` (the next ``info_future_s`` of them at the
+    control rate) with ``future_times_s``, ``people_track_ids``, ``clearance_m`` (a lower bound per person)
+    and ``min_clearance_m``, ``human_contact``, ``wall_contact``, ``collision`` and ``reward_terms``.
+
+    ## Arguments
+    ``gymnasium.make("uptor_sim/HumanNav-v0", **kwargs)`` passes:
+      ``scenario`` a scenario file, mapping or :class:`~uptor_sim.sim.scenario.Scenario` (None: random ones);
+      ``scenario_kind`` and ``split`` of the random scenarios (``"mixed"``, ``"train"``);
+      ``max_people`` K (5) and ``history_len`` H (10), both >= 1;
+      ``sensor`` a preset name, mapping or :class:`~uptor_sim.sim.sensor.SensorConfig` replacing the scenario's;
+      ``reward`` the :class:`RewardConfig` weights; ``info_future_s`` >= 0 (2.0);
+      ``people_capacity`` rows of the per-person ``info`` arrays (default: the scenario's people, 8 for
+      random ones); ``render_mode`` ``"rgb_array"`` or ``"human"``; ``render_width`` and ``render_height``
+      in pixels (640 x 480), >= 1; ``camera`` ``"track"`` or ``"top"``.
+    A value of the wrong type or range raises :class:`~uptor_sim.errors.ConfigError` when the env is made.
+
+    ## Version History
+      v0: first release (MuJoCo >= 3.3, Gymnasium >= 1.0); actions and arguments checked on use.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -99,12 +170,23 @@ class HumanNavEnv(gym.Env):
         render_height: int = 480,
         camera: Literal["track", "top"] = "track",
     ) -> None:
-        if max_people < 1 or history_len < 1:
-            raise ValueError(f"max_people and history_len must be >= 1, found {max_people} and {history_len}")
+        for name, value in (("max_people", max_people), ("history_len", history_len),
+                            ("render_width", render_width), ("render_height", render_height)):  # fmt: skip
+            _check_count(name, value)
+        if people_capacity is not None:
+            _check_count("people_capacity", people_capacity)
+        if (
+            isinstance(info_future_s, bool)
+            or not isinstance(info_future_s, int | float)
+            or not (math.isfinite(info_future_s) and info_future_s >= 0.0)
+        ):
+            raise ConfigError(f"info_future_s: expected a finite number of seconds >= 0, found {info_future_s!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, found {render_mode!r}")
+            raise ConfigError(f"render_mode: expected one of {self.metadata['render_modes']}, found {render_mode!r}")
         if camera not in CAMERAS:
-            raise ValueError(f"camera: expected one of {CAMERAS}, found {camera!r}")
+            raise ConfigError(f"camera: expected one of {CAMERAS}, found {camera!r}")
+        if split not in SPLITS:
+            raise ConfigError(f"split: expected one of {SPLITS}, found {split!r}")
         self._fixed = None if scenario is None else load_scenario(scenario)
         self._kind, self._split = scenario_kind, split
         self._sensor_override = None if sensor is None else SensorConfig.from_spec(sensor)
@@ -221,7 +303,7 @@ class HumanNavEnv(gym.Env):
         return self._observation(), self._info(self._clearance(), dict.fromkeys(_REWARD_TERMS, 0.0))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        command = np.asarray(action, dtype=np.float64).reshape(2)
+        command = _command(action)
         limits = self._scenario.robot
         v_mps = command[0] * (limits.max_speed_mps if command[0] >= 0.0 else limits.max_reverse_speed_mps)
         self._robot.apply_command(v_mps, command[1] * limits.max_angular_speed_radps, self._dt_s)
@@ -418,7 +500,7 @@ class HumanNavEnv(gym.Env):
         shows the people's bodies translucent so that the marks inside them stay visible.
         """
         if camera not in CAMERAS:
-            raise ValueError(f"camera: expected one of {CAMERAS}, found {camera!r}")
+            raise ConfigError(f"camera: expected one of {CAMERAS}, found {camera!r}")
         scene = self._scene
         if self._renderer is None:
             height, width = self._render_size
