@@ -231,39 +231,25 @@ def _cycle_end(joints: np.ndarray, root: int, facing: np.ndarray, rate_hz: float
     return int(candidates[np.argmin(mismatch)])
 
 
-def _loop_power(points: np.ndarray, yaw_rad: float, shift: complex, times: float) -> np.ndarray:
-    """``[..., 3]`` points moved by the planar loop step ``q -> e^{i yaw} q + shift`` applied ``times`` times."""
-    turn = complex(math.cos(yaw_rad * times), math.sin(yaw_rad * times))
-    one_minus_z = 1.0 - complex(math.cos(yaw_rad), math.sin(yaw_rad))
-    offset = shift * times if abs(one_minus_z) < 1e-9 else shift * (1.0 - turn) / one_minus_z
-    planar = (points[..., 0] + 1j * points[..., 1]) * turn + offset
-    out = points.copy()
-    out[..., 0], out[..., 1] = planar.real, planar.imag
-    return out
-
-
 class _Cycle(NamedTuple):
-    """A stride cycle a looping person repeats: frames ``start..end`` of the placed track and its loop step.
+    """A stride cycle a looping person repeats: frames ``start..end`` of the placed track and its step.
 
-    The step is the planar motion ``q -> e^{i yaw} q + shift`` that takes the cycle's start root to its end
-    root (a translation: ``yaw`` 0); ``seam_m [J, 3]`` is the pose difference left where one repetition
-    meets the next, in the later repetition's own frame (added there with a fading weight).
+    Each repetition is moved by ``step_m [3]`` (the cycle's start root to its end root, in x and y) from the
+    previous one, so the walker keeps their heading; ``seam_m [J, 3]`` is the pose difference left where one
+    repetition meets the next (added to the later one with a fading weight).
     """
 
     start: int
     end: int
-    yaw_rad: float
-    shift: complex
+    step_m: np.ndarray
     seam_m: np.ndarray
 
     @classmethod
     def of(cls, track: np.ndarray, root: int, start: int, end: int, looping: bool) -> _Cycle:
-        """The cycle ``start..end`` of ``track [T, J, 3]``; a pure translation (a walker keeps their heading)."""
-        if not looping:
-            return cls(start, end, 0.0, 0j, np.zeros(track.shape[1:], dtype=np.float32))
-        shift = complex(*track[end, root, :2]) - complex(*track[start, root, :2])
-        seam = track[end] - _loop_power(track[start], 0.0, shift, 1)
-        return cls(start, end, 0.0, shift, seam.astype(np.float32))
+        """The cycle ``start..end`` of ``track [T, J, 3]`` (no step and no seam unless ``looping``)."""
+        step = (track[end, root] - track[start, root]) * np.array([1.0, 1.0, 0.0]) if looping else np.zeros(3)
+        seam = track[end] - (track[start] + step) if looping else np.zeros(track.shape[1:])
+        return cls(start, end, step.astype(np.float32), seam.astype(np.float32))
 
 
 # --- one person -------------------------------------------------------------------------------------
@@ -388,33 +374,32 @@ class _Tracks:
         self.any_loop = bool(self.loops.any())
         self.vanish = _column([p.on_end == "vanish" for p in persons], bool)
         self.any_vanish = bool(self.vanish.any())
-        # per stride cycle (0 walks in before the clip, 1 walks on after it): frames, loop steps q -> z q + b
-        # (complex q = x + iy) applied k times as z^k q + b (1 - z^k) / (1 - z), or q + k b, and seams
+        # per stride cycle (0 walks in before the clip, 1 walks on after it): frames, steps and seams
         self.cycle_start = [_column([p.cycles[c].start for p in persons]) for c in (0, 1)]
         self.cycle_period = [
             np.maximum(_column([p.cycles[c].end - p.cycles[c].start for p in persons]), 1e-9) for c in (0, 1)
         ]
-        self.cycle_yaw = [_column([p.cycles[c].yaw_rad for p in persons]) for c in (0, 1)]
-        self.cycle_ratio, self.cycle_straight = [], []
-        for c in (0, 1):
-            shift = _column([p.cycles[c].shift for p in persons], np.complex128)
-            one_minus_z = -np.expm1(1j * self.cycle_yaw[c])
-            straight = np.abs(one_minus_z) < 1e-9
-            self.cycle_ratio.append(np.where(straight, 0.0, shift / np.where(straight, 1.0, one_minus_z)))
-            self.cycle_straight.append(np.where(straight, shift, 0.0))
+        self.cycle_step = [
+            np.array([p.cycles[c].step_m for p in persons], dtype=np.float32).reshape(count, 1, 1, 3) for c in (0, 1)
+        ]
         seams = np.zeros((2, count, self.num_joints, 3), dtype=np.float32)
         for i, person in enumerate(persons):
             for c in (0, 1):
                 seams[c, i, : person.skeleton.num_joints] = person.cycles[c].seam_m
         self.seams = seams[:, :, None]  # [2, P, 1, J, 3]
         self.seam_frames = np.maximum(_column([SEAM_BLEND_S * p.rate_hz * p.speed_scale for p in persons]), 1e-9)
-        # every person's bones in tree order (parents first), padded with root-to-root: a seam keeps bone lengths
+        # a seam keeps bone lengths: joints are rebuilt from the root along the bones, whose ancestors
+        # ``above [P, J, B]`` (bone b lies on the path from the root to joint j) come from the tree order
         bones = max((len(p.bones) for p in persons), default=0)
-        tree = np.zeros((bones, count, 2), dtype=np.int64)
+        self.bone_ends = np.zeros((count, bones, 2), dtype=np.int64)  # padded bones run root to root
+        self.above = np.zeros((count, self.num_joints, bones), dtype=np.float32)
+        self.roots = _column([p.skeleton.root for p in persons], np.int64)
         for i, person in enumerate(persons):
-            tree[:, i] = person.skeleton.root
-            tree[: len(person.bones), i] = person.bones
-        self.tree = tree
+            self.bone_ends[i] = person.skeleton.root
+            for b, (parent, child) in enumerate(person.bones):
+                self.bone_ends[i, b] = parent, child
+                self.above[i, child] = self.above[i, parent]
+                self.above[i, child, b] = 1.0
 
     def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(joints [P, N, J, 3], active [P, N])`` at sim times ``times_s [N]``."""
@@ -445,60 +430,60 @@ class _Tracks:
             joints = self._walk(joints, *walk[1:])
         return joints, np.ones(frame.shape, dtype=bool) if present is None else present
 
-    def _cycles(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _cycles(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
         """Where looping people are outside their clip: ``(frame, repetitions, after, fade)`` ``[P, N]``.
 
-        Before the clip a person is in repetition ``k < 0`` of the walk-in cycle, after it in ``k > 0`` of the
-        walk-on cycle (``after``); ``frame`` becomes the frame within the cycle, and ``fade`` the weight of
-        the seam offset at the start of every repetition (the clip itself counts as the walk-in's ``k = 0``).
+        Before the clip a person is in repetition ``k < 0`` of the walk-in cycle (frames ``0..end``), after it
+        in ``k > 0`` of the walk-on cycle (``after``; frames ``start..last``); ``frame`` becomes the frame in
+        the cycle, and ``fade`` the weight of the seam offset at the start of every repetition (the clip
+        itself is the walk-in's ``k = 0``). ``repetitions`` and ``fade`` are None where nothing is to be done.
         """
         after = self.loops & (frame > self.last)
-        inside = self.loops & ~after
-        k_in = np.floor(frame / self.cycle_period[0])
-        past_m = frame - self.last
-        k_on = np.floor(past_m / self.cycle_period[1]) + 1.0
-        count = np.where(inside & (frame < 0.0), k_in, np.where(after, k_on, 0.0))
-        frame = np.where(
-            inside & (frame < 0.0),
-            self.cycle_start[0] + frame - k_in * self.cycle_period[0],
-            np.where(after, self.cycle_start[1] + past_m - (k_on - 1.0) * self.cycle_period[1], frame),
-        )
-        phase = np.clip((frame - np.where(after, self.cycle_start[1], self.cycle_start[0])) / self.seam_frames, 0, 1)
-        fade = np.where(self.loops, 1.0 - phase * phase * (3.0 - 2.0 * phase), 0.0)
-        return frame, count, after, fade
+        outside = after | (self.loops & (frame < 0.0))
+        start = np.where(after, self.cycle_start[1], 0.0)
+        count = None
+        if outside.any():
+            period = np.where(after, self.cycle_period[1], self.cycle_period[0])
+            relative = frame - np.where(after, self.last, 0.0)
+            k = np.floor(relative / period)
+            count = np.where(outside, k + after, 0.0)
+            frame = np.where(outside, start + relative - k * period, frame)
+        phase = (frame - start) / self.seam_frames
+        near = self.loops & (phase < 1.0)
+        if not near.any():
+            return frame, count, after, None
+        phase = np.clip(phase, 0.0, 1.0)
+        return frame, count, after, np.where(near, 1.0 - phase * phase * (3.0 - 2.0 * phase), 0.0)
 
-    def _walk(self, joints: np.ndarray, count: np.ndarray, after: np.ndarray, fade: np.ndarray) -> np.ndarray:
+    def _walk(
+        self, joints: np.ndarray, count: np.ndarray | None, after: np.ndarray, fade: np.ndarray | None
+    ) -> np.ndarray:
         """``joints [P, N, J, 3]`` within their cycles moved to where the people are: seams blended, then the
-        cycle's loop step applied ``count`` times."""
-        if fade.any():
-            seam = np.where(after[..., None, None], self.seams[1], self.seams[0])
-            joints = self._blend_seam(joints, fade, seam)
-        if count.any():
-            yaw = np.where(after, self.cycle_yaw[1], self.cycle_yaw[0])
-            turn = np.exp(1j * yaw * count)
-            ratio = np.where(after, self.cycle_ratio[1], self.cycle_ratio[0])
-            straight = np.where(after, self.cycle_straight[1], self.cycle_straight[0])
-            shift = ratio * (1.0 - turn) + straight * count
-            planar = joints[..., :2].view(np.complex64)[..., 0]  # x + iy of every joint, a view into joints
-            planar *= turn.astype(np.complex64)[..., None]
-            planar += shift.astype(np.complex64)[..., None]
+        cycle's step taken ``count`` times."""
+        if fade is not None:
+            self._blend_seam(joints, fade, after)
+        if count is not None:  # [P, N, 1, 3]: the repetitions' steps
+            joints += count[..., None, None].astype(np.float32) * np.where(
+                after[..., None, None], self.cycle_step[1], self.cycle_step[0]
+            )
         return joints
 
-    def _blend_seam(self, joints: np.ndarray, fade: np.ndarray, seam: np.ndarray) -> np.ndarray:
-        """``joints [P, N, J, 3]`` plus ``fade [P, N]`` of the ``seam [P, N, J, 3]`` offset, bone lengths kept.
-
-        The offset moves each joint; walking the tree from the root, every child is then put back at its
-        bone's length from its (already placed) parent along the offset bone's direction.
-        """
-        moved = joints + fade.astype(np.float32)[..., None, None] * seam
-        people = np.arange(len(joints))
-        for parent, child in self.tree.transpose(0, 2, 1):  # [P] parent and child joint of one bone each
-            length = np.linalg.norm(joints[people, :, child] - joints[people, :, parent], axis=-1)  # [P, N]
-            bone = moved[people, :, child] - moved[people, :, parent]
-            norm = np.linalg.norm(bone, axis=-1)
-            scale = np.where(norm > 1e-9, length / np.maximum(norm, 1e-9), 0.0)
-            moved[people, :, child] = moved[people, :, parent] + bone * scale[..., None].astype(np.float32)
-        return np.where((fade > 0.0)[..., None, None], moved, joints).astype(np.float32)
+    def _blend_seam(self, joints: np.ndarray, fade: np.ndarray, after: np.ndarray) -> None:
+        """Add ``fade [P, N]`` of each person's seam offset (walk-on cycle's where ``after``) to ``joints [P, N,
+        J, 3]`` in place, keeping bone lengths: the body is rebuilt from the moved root, each bone along its
+        moved direction at its length before (a sum over each joint's ancestor bones)."""
+        person, sample = np.nonzero(fade > 0.0)
+        before = joints[person, sample]  # [K, J, 3]
+        seam = np.where(after[person, sample, None, None], self.seams[1][person, 0], self.seams[0][person, 0])
+        moved = before + fade[person, sample, None, None].astype(np.float32) * seam
+        rows = np.arange(len(person))[:, None] * self.num_joints
+        parent, child = (rows + self.bone_ends[person, :, k] for k in (0, 1))  # [K, B] into the flat joints
+        flat_before, flat_moved = before.reshape(-1, 3), moved.reshape(-1, 3)
+        bone = flat_before[child] - flat_before[parent]
+        direction = flat_moved[child] - flat_moved[parent]
+        scale = np.sqrt((bone * bone).sum(axis=-1) / np.maximum((direction * direction).sum(axis=-1), 1e-18))
+        root = flat_moved[rows[:, 0] + self.roots[person, 0]][:, None]  # [K, 1, 3]
+        joints[person, sample] = root + np.matmul(self.above[person], direction * scale[..., None])
 
 
 class People:
