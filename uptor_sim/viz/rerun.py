@@ -3,13 +3,14 @@
 :class:`EpisodeRecorder` logs an episode to a ``rerun.RecordingStream``: the arena once (static), the
 skeleton's annotation context once (bones drawn from the ``Skeleton``'s edges), then per control step the
 robot, every person's true skeleton, what the sensor saw, each person's forecast and time series, on the
-timelines ``sim_time`` (duration) and ``step`` (sequence). :func:`record_episode` runs and records one env
-episode; :func:`record_forecast_windows` records observed, true and predicted skeletons of test windows
-from ``uptor-sim evaluate``'s ``predictions.npz``. The entity layout is in ``docs/visualisation.md``.
+timelines ``sim_time`` (duration) and ``step`` (sequence). :class:`RerunRecorder` is the benchmark
+episode's recorder (``bench.closed_loop.run_episode(..., recorder=...)``) built on it, and
+:func:`record_episode` runs the benchmark's episode with it and a plot trace; :func:`record_forecast_windows`
+records observed, true and predicted skeletons of test windows from ``uptor-sim evaluate``'s
+``predictions.npz``. The entity layout is in ``docs/visualisation.md``.
 
-Recording only reads what the simulation computed, never feeds back into it. When recording is off,
-:class:`NullRecorder` stands in and rerun is not even imported: this module imports it only where a
-recording is made.
+Recording only reads what the simulation computed, never feeds back into it. Rerun is imported only where
+a recording is made.
 """
 
 from __future__ import annotations
