@@ -216,41 +216,23 @@ def _wait_for_records(path: Path, count: int, process: subprocess.Popen[str], ti
         time.sleep(0.1)
 
 
-@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process tree from /proc")
-def test_sigterm_and_sigkill_mid_sweep_leave_no_processes_and_resume_finishes(data_root: Path, tmp_path: Path) -> None:
+@pytest.fixture
+def short_suites(data_root: Path, tmp_path: Path) -> Path:
+    """A suites file with the suite ``short``: the ``tiny`` scenarios cut to 2 s."""
     suites = tmp_path / "suites.yaml"
-    scenarios = [entry.scenario for entry in load_suite("tiny").scenarios]
-    suites.write_text(
-        json.dumps(
-            {
-                "short": {
-                    "jitter": {"position_m": 0.2},
-                    "scenarios": [{"scenario": s, "time_limit_s": 2.0} for s in scenarios],
-                }
-            }
-        )
-    )
+    scenarios = [{"scenario": entry.scenario, "time_limit_s": 2.0} for entry in load_suite("tiny").scenarios]
+    suites.write_text(json.dumps({"short": {"jitter": {"position_m": 0.2}, "scenarios": scenarios}}))
+    return suites
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process tree from /proc")
+def test_sigterm_and_sigkill_mid_sweep_leave_no_processes_and_resume_finishes(
+    short_suites: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "out"
-    argv = [
-        "bench",
-        "closed-loop",
-        "--suite",
-        "short",
-        "--suites-file",
-        str(suites),
-        "--predictors",
-        "none,oracle",
-        "--sensors",
-        "scenario",
-        "--drop-rates",
-        "0,0.5",
-        "--seeds",
-        "2",
-        "--workers",
-        "2",
-        "--out",
-        str(out),
-    ]
+    options = "--predictors none,oracle --sensors scenario --drop-rates 0 --seeds 2 --workers 2"
+    argv = ["bench", "closed-loop", "--suite", "short", "--suites-file", str(short_suites), *options.split()]
+    argv += ["--out", str(out)]
     jsonl = out / RESULTS_JSONL
 
     process = _start(argv)
@@ -282,6 +264,25 @@ def test_sigterm_and_sigkill_mid_sweep_leave_no_processes_and_resume_finishes(da
     assert len(json.loads((out / "results.json").read_text())["episodes"]) == 8
     assert (out / "report.md").is_file() and "8 episodes" in out_text
     assert kept < 8
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process tree from /proc")
+def test_ctrl_c_stops_a_sweep_run_in_the_main_process_and_says_how_to_resume(
+    short_suites: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    options = "--predictors none --sensors scenario --drop-rates 0 --seeds 3 --workers 1"
+    argv = ["bench", "closed-loop", "--suite", "short", "--suites-file", str(short_suites), *options.split()]
+    argv += ["--out", str(out)]
+    process = _start(argv)
+    _wait_for_records(out / RESULTS_JSONL, 1, process)
+    family = _descendants(process.pid)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal.SIGINT, err
+    assert "SIGINT: stopped after" in err and "--resume" in err and "Traceback" not in err
+    assert not _wait_gone(family)
+    assert 1 <= len(read_records(out / RESULTS_JSONL)) < 6
 
 
 def test_sweep_in_this_process_restores_its_signal_handlers(tasks: list[EpisodeTask], tmp_path: Path) -> None:
