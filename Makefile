@@ -15,10 +15,13 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml constraints/cpu.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints/cpu.txt -e '.[test,dev]'
+	$(BIN)/python -m pip install --quiet -c constraints/cpu.txt -e '.[test,dev,rl]'
 	touch $(STAMP)
 
+# The first run downloads the clips the demo reads (CMU test subjects, Bandai test styles, the scenarios'
+# clips; the Bandai licence is shown first) into $$UPTOR_SIM_DATA or the user data folder; later runs skip them.
 demo: $(STAMP)
+	$(BIN)/uptor-sim data fetch demo
 	$(BIN)/uptor-sim demo
 
 test: $(STAMP)

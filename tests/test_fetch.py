@@ -14,7 +14,8 @@ import pytest
 
 from uptor_sim.cli import main
 from uptor_sim.errors import UptorSimError
-from uptor_sim.motion.sources import catalog, fetch
+from uptor_sim.motion.fetch import fetch, fetch_bandai
+from uptor_sim.motion.sources import catalog
 
 TRIALS = {(7, 1): "walk", (7, 2): "walk", (9, 1): "run", (9, 12): "navigate - walk forward, backward, sideways"}
 
@@ -163,7 +164,7 @@ def test_unknown_subject_and_source_are_refused(tmp_path: Path, server: Server) 
     _local_index(root, TRIALS)
     with pytest.raises(UptorSimError, match=r"no trials listed for subject\(s\) \[8\]"):
         fetch("cmu", [7, 8], root=root, base_url=server.url, progress=False)
-    with pytest.raises(UptorSimError, match="only 'cmu' can be fetched"):
+    with pytest.raises(UptorSimError, match=r"fetch\(\) takes 'cmu'"):
         fetch("bandai", [1], root=root, base_url=server.url, progress=False)
 
 
@@ -194,3 +195,110 @@ def test_cli_fetch(tmp_path: Path, server: Server, capsys: pytest.CaptureFixture
     (root / "cmu" / "bvh" / "07" / "07_01.bvh").write_bytes(b"changed")
     assert main(["data", "fetch", "cmu", "--subjects", "7", "--root", str(root), "--base-url", server.url + "/x"]) == 2
     assert f"{server.url}/x/007/07_01.bvh: HTTP 404" in capsys.readouterr().err
+
+
+# --- Bandai and the demo's data --------------------------------------------------------------------------
+
+LICENCE = "Attribution-NonCommercial-NoDerivatives 4.0 International\n\n(the licence text)\n"
+BANDAI_TEMPLATE = "/dataset/Bandai-Namco-Research-Motiondataset-{dataset}/{path}"
+
+
+@pytest.fixture
+def mirror() -> Iterator[Server]:
+    """A loopback server that answers any ``.bvh`` path with a small BVH and any ``LICENSE`` with a licence."""
+    state = Server(Path("/nonexistent"))
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            state.requests.append((self.path, self.headers.get("Range")))
+            if self.path.endswith("/LICENSE"):
+                body = LICENCE.encode()
+            elif self.path.endswith(".bvh"):
+                body = _bvh_text(len(self.path) % 7, len(self.path) % 11)
+            else:
+                self.send_error(404, "Not Found")
+                return
+            self.send_response(200)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    yield state
+    httpd.shutdown()
+    httpd.server_close()
+    thread.join()
+
+
+def test_bandai_fetch_shows_each_licence_then_downloads_and_skips_on_rerun(tmp_path: Path, mirror: Server) -> None:
+    root, shown = tmp_path / "data", []
+    stems = ["dataset-1_walk_proud_001", "dataset-2_run_normal_011"]
+    template = mirror.url + BANDAI_TEMPLATE
+    paths = fetch_bandai(stems, root=root, base_url=template, progress=False, show_licence=shown.append)
+    assert paths == [root / "bandai" / f"{s}.bvh" for s in stems] and all(p.is_file() for p in paths)
+    assert [r[0] for r in mirror.requests] == [
+        "/dataset/Bandai-Namco-Research-Motiondataset-1/LICENSE",
+        "/dataset/Bandai-Namco-Research-Motiondataset-2/LICENSE",
+        "/dataset/Bandai-Namco-Research-Motiondataset-1/data/dataset-1_walk_proud_001.bvh",
+        "/dataset/Bandai-Namco-Research-Motiondataset-2/data/dataset-2_run_normal_011.bvh",
+    ]
+    assert len(shown) == 2 and all("Attribution-NonCommercial-NoDerivatives 4.0 International" in s for s in shown)
+    assert (root / "bandai" / "LICENSE-dataset-2").read_text() == LICENCE
+    manifest = json.loads((root / "bandai" / "manifest.json").read_text())["files"]
+    assert set(manifest) == {"LICENSE-dataset-1", "LICENSE-dataset-2", *(f"{s}.bvh" for s in stems)}
+    assert [e.clip_id for e in catalog("bandai", root=root)] == [f"bandai:{s}" for s in stems]
+    mirror.requests.clear()
+    shown.clear()
+    fetch_bandai(stems, root=root, base_url=template, progress=False, show_licence=shown.append)
+    assert mirror.requests == [] and shown == []  # nothing to download: no request, no licence to show
+
+
+def test_bandai_names_are_checked_and_the_list_is_shipped() -> None:
+    from uptor_sim.errors import DataFormatError
+    from uptor_sim.motion.fetch import bandai_files
+
+    names = bandai_files()
+    assert len(names) == 821 and "dataset-2_walk_normal_001" in names and "dataset-1_dash_proud_001" in names
+    with pytest.raises(DataFormatError, match="not-a-bandai-name"):
+        fetch_bandai(["not-a-bandai-name"], progress=False)
+
+
+def test_offline_stops_with_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    closed = "http://127.0.0.1:9"  # the discard port: nothing listens on loopback
+    argv = ["data", "fetch", "bandai", "--clips", "dataset-2_walk_normal_001", "--root", str(tmp_path)]
+    assert main([*argv, "--base-url", closed + BANDAI_TEMPLATE, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot download" in err and "check the network connection" in err
+
+
+def test_cli_fetch_demo_gets_what_the_demo_reads(
+    tmp_path: Path, mirror: Server, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from uptor_sim.bench.closed_loop import load_suite
+    from uptor_sim.motion.fetch import bandai_files
+    from uptor_sim.motion.sources import split_of
+    from uptor_sim.sim.scenario import load_scenario
+
+    root = tmp_path / "data"
+    _local_index(root, {(s, t): "walk" for s in (1, 2, 3, 5, 6, 7, 8, 9) for t in range(1, 13)})
+    monkeypatch.setattr("uptor_sim.cli.data.DEFAULT_CMU_URL", mirror.url + "/cmu/{subject:03d}/{name}")
+    monkeypatch.setattr("uptor_sim.cli.data.DEFAULT_BANDAI_URL", mirror.url + BANDAI_TEMPLATE)
+    assert main(["data", "fetch", "demo", "--root", str(root), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "licence 'Attribution-NonCommercial-NoDerivatives 4.0 International'" in out
+    clips = {p.clip for e in load_suite("demo").scenarios for p in load_scenario(e.scenario).people}
+    present = {e.clip_id for e in catalog("all", root=root)}
+    assert clips <= present
+    test_stems = {f"bandai:{s}" for s in bandai_files() if split_of(f"bandai:{s}") == "test"}
+    assert test_stems <= present
+    assert {e.subject for e in catalog("cmu", root=root) if e.split == "test"} >= {"02", "05", "08"}
+    assert not (root / "cmu" / "bvh" / "01").exists()  # a subject the demo never reads
+    mirror.requests.clear()
+    assert main(["data", "fetch", "demo", "--root", str(root), "--no-progress"]) == 0
+    assert mirror.requests == []  # the second run finds everything in place

@@ -21,10 +21,20 @@ from uptor_sim.cli.args import output_folder, positive_int
 from uptor_sim.errors import DataNotFoundError, UptorSimError
 from uptor_sim.motion import sources
 from uptor_sim.motion.clip import MotionClip
+from uptor_sim.motion.fetch import (
+    DEFAULT_BANDAI_URL,
+    DEFAULT_CMU_INDEX_URL,
+    DEFAULT_CMU_URL,
+    bandai_files,
+    cmu_index_rows,
+    fetch,
+    fetch_bandai,
+)
 
 PEAK_WINDOW_S = 0.25
 TEXT_TARGET_S = 3.0
 CACHE_TARGET_S = 0.3
+FETCH_SOURCES = ("cmu", "bandai", "demo")
 
 
 def register(commands: Any, bench: Any) -> None:
@@ -56,14 +66,20 @@ def register(commands: Any, bench: Any) -> None:
     export.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
     export.set_defaults(func=_export_darko)
 
-    fetch = actions.add_parser("fetch", help="download CMU BVH trials (progress, resume, sha256 manifest)")
-    fetch.add_argument("source", choices=("cmu",))
-    fetch.add_argument("--subjects", type=_subjects, required=True, help="comma-separated subject numbers: 7,9")
-    fetch.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA or user cache)")
-    fetch.add_argument("--base-url", default=sources.DEFAULT_CMU_URL, help="mirror folder or URL template")
-    fetch.add_argument("--index-url", default=sources.DEFAULT_CMU_INDEX_URL, help="text index, if no index.csv")
-    fetch.add_argument("--no-progress", action="store_true", help="no progress bar")
-    fetch.set_defaults(func=_fetch)
+    getter = actions.add_parser(
+        "fetch", help="download CMU trials, the Bandai datasets, or what `uptor-sim demo` needs (resume, sha256)"
+    )
+    getter.add_argument(
+        "source", choices=FETCH_SOURCES, help="cmu (--subjects), bandai, or demo: both, as the demo needs"
+    )
+    getter.add_argument("--subjects", type=_subjects, default=None, help="cmu: comma-separated subject numbers: 7,9")
+    getter.add_argument("--clips", default=None, help="bandai: comma-separated file stems (default: all listed)")
+    getter.add_argument("--split", choices=sources.SPLITS, default=None, help="bandai: only this split's clips")
+    getter.add_argument("--root", type=Path, default=None, help="data root (default: $UPTOR_SIM_DATA or user cache)")
+    getter.add_argument("--base-url", default=None, help="mirror URL template (default: the source's public one)")
+    getter.add_argument("--index-url", default=DEFAULT_CMU_INDEX_URL, help="cmu: text index, if no index.csv")
+    getter.add_argument("--no-progress", action="store_true", help="no progress bar")
+    getter.set_defaults(func=_fetch)
 
     bench_data = bench.add_parser("data", help="load times of every CMU BVH (text and cache) and ETH/UCY folds")
     bench_data.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_data.json")
@@ -204,16 +220,47 @@ def _export_darko(args: argparse.Namespace) -> int:
 
 
 def _fetch(args: argparse.Namespace) -> int:
-    paths = sources.fetch(
-        args.source, args.subjects, root=args.root, base_url=args.base_url, index_url=args.index_url,
-        progress=not args.no_progress,
-    )  # fmt: skip
+    """Download, then say where the files are and how to use them."""
     root = args.root.expanduser().resolve() if args.root else sources.configured_data_root()
-    print(f"{len(paths)} CMU trials of subjects {','.join(map(str, args.subjects))} in {root / 'cmu' / 'bvh'}")
-    print(f"checksums in {root / 'cmu' / 'manifest.json'}")
+    show = not args.no_progress
+    subjects, bandai = args.subjects, None if args.clips is None else _stems(args.clips)
+    if args.source == "cmu" and subjects is None:
+        raise UptorSimError("data fetch cmu: give --subjects, e.g. --subjects 7,9")
+    if args.source == "demo":
+        subjects, bandai = _demo_clips(root, args.index_url)
+    if args.source in ("cmu", "demo"):
+        base_url = args.base_url if args.source == "cmu" and args.base_url else DEFAULT_CMU_URL
+        paths = fetch("cmu", subjects, root=root, base_url=base_url, index_url=args.index_url, progress=show)
+        print(f"{len(paths)} CMU trials of subjects {','.join(map(str, subjects))} in {root / 'cmu' / 'bvh'}")
+        print(f"checksums in {root / 'cmu' / 'manifest.json'}")
+    if args.source in ("bandai", "demo"):
+        stems = bandai_files() if bandai is None else bandai
+        if args.split is not None:
+            stems = [stem for stem in stems if sources.split_of(f"bandai:{stem}") == args.split]
+        base_url = args.base_url if args.source == "bandai" and args.base_url else DEFAULT_BANDAI_URL
+        paths = fetch_bandai(stems, root=root, base_url=base_url, progress=show)
+        print(f"{len(paths)} Bandai clips in {root / 'bandai'}; checksums in {root / 'bandai' / 'manifest.json'}")
     if root != sources.configured_data_root():
         print(f"use them with: export {sources.DATA_ENV}={root}")
     return 0
+
+
+def _stems(text: str) -> list[str]:
+    return [part.strip().removeprefix("bandai:").removesuffix(".bvh") for part in text.split(",") if part.strip()]
+
+
+def _demo_clips(root: Path, index_url: str) -> tuple[list[int], list[str]]:
+    """What ``uptor-sim demo`` reads: the test subjects and styles it evaluates on, and its scenarios' clips."""
+    from uptor_sim.bench.closed_loop import load_suite
+    from uptor_sim.sim.scenario import load_scenario
+
+    clips = {person.clip for entry in load_suite("demo").scenarios for person in load_scenario(entry.scenario).people}
+    rows = cmu_index_rows(root, index_url=index_url)
+    subjects = {s for s, t, _, _ in rows if sources.split_of(f"cmu:{s:02d}_{t:02d}") == "test"}
+    subjects |= {int(c.removeprefix("cmu:").split("_")[0]) for c in clips if c.startswith("cmu:")}
+    stems = {stem for stem in bandai_files() if sources.split_of(f"bandai:{stem}") == "test"}
+    stems |= {c.removeprefix("bandai:") for c in clips if c.startswith("bandai:")}
+    return sorted(subjects), sorted(stems)
 
 
 # --- bench --------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Where the motion data lives and what is in it: the data root, catalogs, fixed splits, a downloader.
+"""Where the motion data lives and what is in it: the data root, catalogs, fixed splits (downloads: ``fetch.py``).
 
 The data root is ``$UPTOR_SIM_DATA`` or, when that is unset, the user cache folder
 (``$XDG_CACHE_HOME/uptor_sim/data``, default ``~/.cache/uptor_sim/data``). Inside it
@@ -16,14 +16,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
-import http.client
-import json
 import os
 import re
-import shutil
-import urllib.error
-import urllib.request
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,15 +25,12 @@ from uptor_sim.errors import DataFormatError, DataNotFoundError, UptorSimError
 
 __all__ = [
     "DATA_ENV",
-    "DEFAULT_CMU_INDEX_URL",
-    "DEFAULT_CMU_URL",
     "FETCH_HINT",
     "SCHEMES",
     "CatalogEntry",
     "catalog",
     "configured_data_root",
     "data_root",
-    "fetch",
     "fold_of",
     "split_of",
     "tag_bandai",
@@ -328,8 +319,7 @@ def _bandai_catalog(root: Path, scheme: str) -> list[CatalogEntry]:
     folder = root / "bandai"
     if not folder.is_dir():
         raise DataNotFoundError(
-            f"Bandai folder {folder} not found; the Bandai datasets are downloaded by hand from "
-            "https://github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset"
+            f"Bandai folder {folder} not found; download the Bandai datasets with `uptor-sim data fetch bandai`"
         )
     entries = []
     for path in sorted(folder.glob("*.bvh")):
@@ -381,154 +371,3 @@ def catalog(
         (e for e in entries if (e.locomotion or not locomotion_only) and split in (None, e.split)),
         key=lambda e: e.clip_id,
     )
-
-
-# --- downloader --------------------------------------------------------------------------------------
-
-# A public mirror of the cgspeed BVH conversion: ``data/<subject, 3 digits>/<subject>_<trial>.bvh``.
-DEFAULT_CMU_URL = "https://raw.githubusercontent.com/una-dinosauria/cmu-mocap/master/data/{subject:03d}/{name}"
-# The conversion's text index (``07_01<TAB>walk`` lines), used when the root has no ``cmu/index.csv``.
-DEFAULT_CMU_INDEX_URL = "https://raw.githubusercontent.com/una-dinosauria/cmu-mocap/master/cmu-mocap-index-text.txt"
-_INDEX_LINE = re.compile(r"^(\d+)_(\d+)\t(.*?)\s*$", re.MULTILINE)
-_CHUNK_BYTES = 1 << 16
-
-
-def _trial_url(base_url: str, subject: int, trial: int) -> str:
-    """The URL of one trial: ``base_url`` is a template with ``{subject}``, ``{trial}``, ``{name}``, or a folder."""
-    template = base_url if "{" in base_url else base_url.rstrip("/") + "/{subject:03d}/{name}"
-    return template.format(subject=subject, trial=trial, name=f"{_cmu_name(subject, trial)}.bvh")
-
-
-class _RangeNotSatisfiable(UptorSimError):
-    """The server refuses to resume from the requested byte (HTTP 416)."""
-
-
-def _open(url: str, timeout_s: float, offset: int = 0) -> http.client.HTTPResponse:
-    """GET ``url`` from byte ``offset`` on; every HTTP or network failure raises an error naming the URL."""
-    headers = {"Range": f"bytes={offset}-"} if offset else {}
-    try:
-        return urllib.request.urlopen(urllib.request.Request(url, headers=headers), timeout=timeout_s)
-    except urllib.error.HTTPError as exc:
-        exc.close()
-        error = _RangeNotSatisfiable if exc.code == 416 and offset else UptorSimError
-        raise error(f"fetch: {url}: HTTP {exc.code} {exc.reason}") from None
-    except (urllib.error.URLError, OSError) as exc:
-        raise UptorSimError(f"fetch: {url}: {getattr(exc, 'reason', exc)}") from None
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def _download(url: str, target: Path, timeout_s: float) -> None:
-    """Fetch ``url`` into ``target`` through ``target.part``, resuming a partial file with an HTTP Range request."""
-    part = target.with_name(target.name + ".part")
-    offset = part.stat().st_size if part.is_file() else 0
-    try:
-        response = _open(url, timeout_s, offset)
-    except _RangeNotSatisfiable:  # the part is stale or as long as the file already: start again
-        part.unlink()
-        offset, response = 0, _open(url, timeout_s)
-    with response:
-        resumed = response.status == 206
-        if resumed and not response.headers.get("Content-Range", "").startswith(f"bytes {offset}-"):
-            raise UptorSimError(
-                f"fetch: {url}: asked for bytes {offset}- but the server sent {response.headers['Content-Range']!r}"
-            )
-        start = offset if resumed else 0
-        length = response.headers.get("Content-Length")
-        expected = None if length is None else start + int(length)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            with part.open("ab" if resumed else "wb") as handle:
-                shutil.copyfileobj(response, handle, _CHUNK_BYTES)
-        except (OSError, http.client.HTTPException) as exc:
-            raise UptorSimError(f"fetch: {url}: transfer interrupted ({exc}); run again to resume") from None
-    received = part.stat().st_size
-    if expected is not None and received != expected:
-        raise UptorSimError(f"fetch: {url}: received {received} of {expected} bytes; run again to resume")
-    part.replace(target)
-
-
-def _write_index_from_text(url: str, target: Path, timeout_s: float) -> None:
-    """Build ``cmu/index.csv`` from the conversion's text index (its fps column left empty: the text has none)."""
-    with _open(url, timeout_s) as response:
-        text = response.read().decode("utf-8", errors="replace")
-    rows = [(int(s), int(t), d) for s, t, d in _INDEX_LINE.findall(text)]
-    if not rows:
-        raise DataFormatError(f"fetch: {url}: expected lines '<subject>_<trial><TAB><description>', found none")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with target.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["subject", "trial", "description", "fps"])
-        writer.writerows((s, t, d, "") for s, t, d in rows)
-
-
-class _Manifest:
-    """``manifest.json``: the sha256, size and URL of every file the downloader wrote, keyed by relative path."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.files: dict[str, dict[str, object]] = {}
-        if path.is_file():
-            try:
-                self.files = dict(json.loads(path.read_text())["files"])
-            except (ValueError, KeyError, TypeError) as exc:
-                raise DataFormatError(f"{path}: expected a JSON object with key 'files' ({exc})") from None
-
-    def is_complete(self, relative: str) -> bool:
-        """Whether the file exists and still has the checksum recorded when it was written."""
-        record = self.files.get(relative)
-        target = self.path.parent / relative
-        return record is not None and target.is_file() and _sha256(target) == record.get("sha256")
-
-    def record(self, relative: str, url: str) -> None:
-        target = self.path.parent / relative
-        self.files[relative] = {"sha256": _sha256(target), "bytes": target.stat().st_size, "url": url}
-        self.path.write_text(json.dumps({"files": dict(sorted(self.files.items()))}, indent=1) + "\n")
-
-
-def fetch(
-    source: str = "cmu",
-    subjects: Iterable[int] = (7, 9),
-    *,
-    root: str | Path | None = None,
-    base_url: str = DEFAULT_CMU_URL,
-    index_url: str = DEFAULT_CMU_INDEX_URL,
-    progress: bool = True,
-    timeout_s: float = 60.0,
-) -> list[Path]:
-    """Download the BVH trials of CMU ``subjects`` into ``<root>/cmu/bvh`` and return their paths.
-
-    Trials are those ``cmu/index.csv`` lists (fetched from ``index_url`` when absent). Each file is
-    downloaded through a ``.part`` file that a re-run resumes with an HTTP Range request; its sha256
-    goes into ``cmu/manifest.json``, and a re-run skips every file whose checksum still matches.
-    """
-    from tqdm import tqdm
-
-    if source != "cmu":
-        raise UptorSimError(f"fetch: unknown source {source!r}; only 'cmu' can be fetched (Bandai: by hand)")
-    base = Path(root).expanduser().resolve() if root is not None else configured_data_root()
-    cmu = base / "cmu"
-    index = cmu / "index.csv"
-    if not index.is_file():
-        _write_index_from_text(index_url, index, timeout_s)
-    wanted = sorted({int(s) for s in subjects})
-    trials = [(s, t) for s, t, _, _ in _cmu_index(index) if s in wanted]
-    listed = {s for s, _ in trials}
-    if set(wanted) - listed:
-        raise UptorSimError(f"fetch: {index}: no trials listed for subject(s) {sorted(set(wanted) - listed)}")
-    manifest = _Manifest(cmu / "manifest.json")
-    paths = []
-    for subject, trial in tqdm(trials, desc="cmu", unit="file", disable=not progress):
-        relative = f"bvh/{subject:02d}/{_cmu_name(subject, trial)}.bvh"
-        if not manifest.is_complete(relative):
-            url = _trial_url(base_url, subject, trial)
-            _download(url, cmu / relative, timeout_s)
-            manifest.record(relative, url)
-        paths.append(cmu / relative)
-    return paths
