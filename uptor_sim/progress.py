@@ -2,7 +2,7 @@
 
 ``progress(items, desc="cmu", unit="file")`` wraps an iterable; ``progress(total=n, unit="B")`` gives a bar
 to ``update(k)`` by hand (``unit="B"`` counts bytes, shown as kB/MB). Either is a context manager. A CI log
-or a redirected run gets lines such as ``cmu: 40% (4/10 file), 2.1 s`` instead of carriage-return redraws.
+or a redirected run gets lines such as ``cmu: 40% (4 file of 10 file), 2.1 s`` instead of carriage-return redraws.
 """
 
 from __future__ import annotations
@@ -19,12 +19,11 @@ STEP_PERCENT = 10.0  # a line per this many percent when the output is not a ter
 
 
 def _amount(value: float, unit: str) -> str:
+    """``12 file`` or, for bytes, ``3.4 MB``."""
     if unit != "B":
-        return f"{value:g}"
-    for scale, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
-        if value >= scale:
-            return f"{value / scale:.1f} {prefix}"
-    return f"{value:.0f} "
+        return f"{value:g} {unit}"
+    scale, prefix = next(((f, p) for f, p in ((1e9, "G"), (1e6, "M"), (1e3, "k")) if value >= f), (1.0, ""))
+    return f"{value / scale:.1f} {prefix}B" if prefix else f"{value:.0f} B"
 
 
 class LineProgress(Generic[T]):
@@ -44,7 +43,7 @@ class LineProgress(Generic[T]):
         self.iterable, self.total, self.desc, self.unit = iterable, total, desc, unit
         self.stream, self.step_percent = stream, step_percent
         self.done = 0.0
-        self._printed_step = -1
+        self._printed_step = 0  # the first line comes at the first step, not at the start
         self._start_s = time.perf_counter()
 
     def __iter__(self) -> Iterator[T]:
@@ -66,9 +65,9 @@ class LineProgress(Generic[T]):
 
     def _line(self) -> None:
         percent = f"{100.0 * self.done / self.total:.0f}%" if self.total else "done"
-        total = f"/{_amount(self.total, self.unit)}" if self.total else ""
+        total = f" of {_amount(self.total, self.unit)}" if self.total else ""
         elapsed_s = time.perf_counter() - self._start_s
-        print(f"{self.desc}: {percent} ({_amount(self.done, self.unit)}{total}{self.unit}), {elapsed_s:.1f} s",
+        print(f"{self.desc}: {percent} ({_amount(self.done, self.unit)}{total}), {elapsed_s:.1f} s",
               file=self.stream, flush=True)  # fmt: skip
 
     def close(self) -> None:
