@@ -134,9 +134,12 @@ def test_bench_data_on_a_small_root(data_root: Path, tmp_path: Path, capsys: pyt
     out = tmp_path / "out"
     assert main(["bench", "data", "--root", str(root), "--out", str(out), "--repeat", "1"]) == 0
     table = capsys.readouterr().out
-    assert "CMU BVH from text (FK)" in table and "ETH/UCY fold hotel" in table
+    assert "bare np.fromstring parse" in table and "CMU BVH cold" in table and "ETH/UCY fold hotel" in table
     result = json.loads((out / "bench_data.json").read_text())
     cmu = result["cmu_bvh"]
     assert (cmu["files"], cmu["frames"]) == (2, 316 + 148)
-    assert cmu["text_s"] > 0 and cmu["cache_s"] > 0 and cmu["text_frames_per_s"] == pytest.approx(464 / cmu["text_s"])
+    assert min(cmu["bare_s"], cmu["cold_s"], cmu["cached_s"]) > 0
+    assert cmu["cold_ratio"] == pytest.approx(cmu["cold_s"] / cmu["bare_s"])
+    assert cmu["cached_ratio"] == pytest.approx(cmu["cached_s"] / cmu["bare_s"])
+    assert cmu["cold_frames_per_s"] == pytest.approx(464 / cmu["cold_s"])
     assert set(result["eth_ucy"]) == {"hotel"} and result["eth_ucy"]["hotel"]["tracks"] > 0

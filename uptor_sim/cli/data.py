@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
-import tempfile
-import time
-import warnings
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from uptor_sim.cli.args import output_folder, positive_int
 from uptor_sim.errors import DataNotFoundError, UptorSimError
@@ -30,10 +22,8 @@ from uptor_sim.motion.fetch import (
     fetch,
     fetch_bandai,
 )
+from uptor_sim.motion.summary import PEAK_WINDOW_S, clip_summary
 
-PEAK_WINDOW_S = 0.25
-TEXT_TARGET_S = 3.0
-CACHE_TARGET_S = 0.3
 FETCH_SOURCES = ("cmu", "bandai", "demo")
 
 
@@ -107,32 +97,6 @@ def _load(path: Path, units_m: float | None, **options: Any) -> MotionClip:
 
 
 # --- info ---------------------------------------------------------------------------------------
-
-
-def clip_summary(clip: MotionClip) -> dict[str, Any]:
-    """Size, rate and root motion of a clip; peak speed is the maximum of the 0.25 s average root velocity."""
-    root = clip.root_trajectory().astype(np.float64)
-    valid = clip.frame_valid
-    peak = 0.0
-    if clip.num_frames > 1:
-        window = max(1, min(clip.num_frames - 1, round(PEAK_WINDOW_S * clip.rate_hz)))
-        chord_m = np.linalg.norm(root[window:, :2] - root[:-window, :2], axis=1)
-        average = chord_m / (clip.timestamps[window:] - clip.timestamps[:-window])
-        both_valid = valid[window:] & valid[:-window]
-        peak = float(average[both_valid].max()) if both_valid.any() else 0.0
-    return {
-        "clip_id": clip.meta.clip_id,
-        "skeleton": clip.skeleton.name,
-        "joints": clip.num_joints,
-        "frames": clip.num_frames,
-        "rate_hz": clip.rate_hz,
-        "duration_s": clip.duration_s,
-        "distance_m": clip.distance_travelled_m(),
-        "mean_speed_mps": float(clip.speed()[valid].mean()) if valid.any() else 0.0,
-        "peak_speed_mps": peak,
-        "pelvis_height_m": float(np.median(root[valid, 2])) if valid.any() else 0.0,
-        "valid_fraction": float(valid.mean()) if clip.num_frames else 0.0,
-    }
 
 
 def _catalog_entry(clip_id: str) -> sources.CatalogEntry | None:
@@ -266,108 +230,25 @@ def _demo_clips(root: Path, index_url: str) -> tuple[list[int], list[str]]:
 # --- bench --------------------------------------------------------------------------------------
 
 
-@contextmanager
-def _environment(name: str, value: str) -> Iterator[None]:
-    """Set an environment variable for the duration of a block, then restore it."""
-    before = os.environ.get(name)
-    os.environ[name] = value
-    try:
-        yield
-    finally:
-        if before is None:
-            del os.environ[name]
-        else:
-            os.environ[name] = before
-
-
-def _status(message: str) -> None:
-    print(f"bench data: {message}", file=sys.stderr, flush=True)
-
-
-def _best_of(repeat: int, task: Callable[[], Any]) -> tuple[list[float], Any]:
-    """Wall-clock seconds of ``repeat`` runs of ``task`` and the last result."""
-    seconds, result = [], None
-    for _ in range(max(1, repeat)):
-        start = time.perf_counter()
-        result = task()
-        seconds.append(time.perf_counter() - start)
-    return seconds, result
-
-
-def _bench_cmu(root: Path, repeat: int) -> dict[str, Any]:
-    files = sorted((root / "cmu" / "bvh").glob("*/*.bvh"))
-    if not files:
-        raise DataNotFoundError(f"no CMU BVH files under {root / 'cmu' / 'bvh'}; run `{sources.FETCH_HINT}`")
-    _status(f"loading {len(files)} CMU BVH files from text, {repeat} pass(es)")
-    text_runs, clips = _best_of(repeat, lambda: [_load(f, None, cache=False) for f in files])
-    frames = sum(c.num_frames for c in clips)
-    _status(f"populating a temporary cache, then loading from it, {repeat} pass(es)")
-    with tempfile.TemporaryDirectory(prefix="uptor-bench-cache-") as cache, _environment("UPTOR_SIM_CACHE", cache):
-        populate_runs, _ = _best_of(1, lambda: [_load(f, None) for f in files])
-        cache_runs, cached = _best_of(repeat, lambda: [_load(f, None) for f in files])
-    changed = [f for f, a, b in zip(files, clips, cached, strict=True) if not np.array_equal(a.joints, b.joints)]
-    if changed:
-        raise UptorSimError(f"{changed[0]}: the cached clip differs from the clip parsed from text")
-    text_s, cache_s = min(text_runs), min(cache_runs)
-    return {
-        "files": len(files),
-        "frames": frames,
-        "text_s": text_s,
-        "text_runs_s": text_runs,
-        "text_frames_per_s": frames / text_s,
-        "cache_populate_s": populate_runs[0],
-        "cache_s": cache_s,
-        "cache_runs_s": cache_runs,
-        "cache_frames_per_s": frames / cache_s,
-        "text_target_s": TEXT_TARGET_S,
-        "cache_target_s": CACHE_TARGET_S,
-        "text_meets_target": text_s <= TEXT_TARGET_S,
-        "cache_meets_target": cache_s <= CACHE_TARGET_S,
-    }
-
-
-def _bench_eth_ucy(root: Path, repeat: int) -> dict[str, Any]:
-    """Seconds to load the train, val and test tracks of every ETH/UCY fold present (malformed lines dropped)."""
-    from uptor_sim.motion.eth_ucy import FOLDS, SPLITS, load_fold
-
-    results = {}
-    _status(f"loading the ETH/UCY folds, {repeat} pass(es)")
-    for fold in (f for f in FOLDS if (root / "eth_ucy" / f).is_dir()):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            runs, tracks = _best_of(repeat, lambda fold=fold: [t for s in SPLITS for t in load_fold(root, fold, s)])
-        points = sum(len(t.timestamps) for t in tracks)
-        results[fold] = {"tracks": len(tracks), "points": points, "seconds": min(runs)}
-    return results
-
-
 def _bench(args: argparse.Namespace) -> int:
+    from uptor_sim.bench.data import run_bench
+
     root = sources.data_root() if args.root is None else args.root.resolve()
-    result: dict[str, Any] = {
-        "machine": {
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-        },
-        "root": str(root),
-        "repeat": args.repeat,
-        "cmu_bvh": _bench_cmu(root, args.repeat),
-    }
-    if (root / "eth_ucy").is_dir():
-        result["eth_ucy"] = _bench_eth_ucy(root, args.repeat)
+    result = run_bench(root, args.repeat, lambda message: print(f"bench data: {message}", file=sys.stderr, flush=True))
     cmu = result["cmu_bvh"]
+    met = {True: "yes", False: "NO"}
     rows = [
-        ("CMU BVH from text (FK)", f"{cmu['text_s']:.3f}", f"{cmu['text_frames_per_s']:,.0f}", f"<= {TEXT_TARGET_S}",
-         "yes" if cmu["text_meets_target"] else "NO"),
-        ("CMU BVH from cache", f"{cmu['cache_s']:.3f}", f"{cmu['cache_frames_per_s']:,.0f}", f"<= {CACHE_TARGET_S}",
-         "yes" if cmu["cache_meets_target"] else "NO"),
+        ("bare np.fromstring parse", f"{cmu['bare_s']:.3f}", "1.00", "", ""),
+        ("CMU BVH cold (parse, FK)", f"{cmu['cold_s']:.3f}", f"{cmu['cold_ratio']:.2f}",
+         f"<= {cmu['cold_ratio_target']}", met[cmu["cold_meets_target"]]),
+        ("CMU BVH cached", f"{cmu['cached_s']:.3f}", f"{cmu['cached_ratio']:.2f}",
+         f"<= {cmu['cached_ratio_target']}", met[cmu["cached_meets_target"]]),
         ("CMU cache populate", f"{cmu['cache_populate_s']:.3f}", "", "", ""),
         *((f"ETH/UCY fold {name} ({fold['tracks']} tracks)", f"{fold['seconds']:.3f}", "", "", "")
           for name, fold in result.get("eth_ucy", {}).items()),
     ]  # fmt: skip
     print(f"{cmu['files']} CMU BVH files, {cmu['frames']:,} frames, under {root} (best of {args.repeat})")
-    print(_table(("measurement", "seconds", "frames/s", "target s", "met"), rows))
+    print(_table(("measurement", "seconds", "x bare parse", "target", "met"), rows))
     args.out.mkdir(parents=True, exist_ok=True)
     out = args.out / "bench_data.json"
     out.write_text(json.dumps(result, indent=1) + "\n")

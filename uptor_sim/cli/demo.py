@@ -56,9 +56,9 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _data_stage() -> dict[str, Any]:
     """What the data layer sees: catalog counts per source, activity and split, and three real clips."""
-    from uptor_sim.cli.data import clip_summary
     from uptor_sim.motion.io import load_clip
     from uptor_sim.motion.sources import catalog
+    from uptor_sim.motion.summary import clip_summary
 
     entries = catalog("all", locomotion_only=True)
     counts: dict[str, int] = {}
