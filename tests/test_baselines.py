@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uptor_sim.forecast.baselines import constant_velocity, last_valid, root_velocity, zero_velocity
+from uptor_sim.forecast.baselines import constant_velocity, last_valid, root_velocity, spread_radius, zero_velocity
 
 
 def _moving_history() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,3 +72,26 @@ def test_constant_velocity_fits_the_window_so_noise_is_not_amplified() -> None:
     # on exact data both read the true velocity
     exact = root_velocity((times[..., None] * truth)[:1], valid[:1], times[:1])
     np.testing.assert_allclose(exact[0], truth, atol=1e-9)
+
+
+def test_baselines_start_each_joint_where_it_was_last_seen() -> None:
+    keypoints, valid, times = _moving_history()
+    joint_valid = np.repeat(valid[..., None], 2, axis=-1)
+    joint_valid[0, 4, 1] = False  # joint 1 missing from the newest valid frame
+    future = times[:, -1:] + np.array([[0.1, 0.5]])
+    held = zero_velocity(keypoints, joint_valid, future)
+    np.testing.assert_allclose(held[0, :, 0], np.broadcast_to(keypoints[0, 4, 0], (2, 3)), atol=1e-6)
+    np.testing.assert_allclose(held[0, :, 1], np.broadcast_to(keypoints[0, 3, 1], (2, 3)), atol=1e-6)
+    moved = constant_velocity(keypoints, joint_valid, times, future)
+    velocity = np.array([1.5, -0.5, 0.0])  # the root's horizontal velocity, carried from each joint's last sighting
+    expected = keypoints[0, 3, 1] + (future[0, :, None] - times[0, 3]) * velocity
+    np.testing.assert_allclose(moved[0, :, 1], expected, atol=1e-5)
+
+
+def test_baseline_spread_grows_with_lead_time_and_is_never_zero() -> None:
+    lead_s = np.arange(1, 21) / 10.0
+    for baseline in ("constant_velocity", "zero_velocity"):
+        r50, r90 = (spread_radius(lead_s, 17, baseline=baseline, level=q) for q in (0.5, 0.9))
+        assert r90.shape == (20, 17) and r90.dtype == np.float32
+        assert np.all(r90 > r50) and np.all(r50 >= 0.02) and np.all(np.diff(r90[:, 0]) > 0)
+    assert spread_radius(lead_s, 17, baseline="zero_velocity")[-1, 0] > spread_radius(lead_s, 17)[-1, 0]

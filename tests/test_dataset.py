@@ -14,15 +14,18 @@ from uptor_sim.forecast.dataset import (
     ForecastDataset,
     FrameDrops,
     PhasedClip,
+    SensorCorruption,
     Windows,
     check_train_clips,
     drop_exact,
     phase_clip,
     split_validation,
+    still_starts,
 )
 from uptor_sim.forecast.protocols import PROTOCOLS, get_protocol
 from uptor_sim.forecast.transform import to_world
 from uptor_sim.motion.clip import ClipMeta, MotionClip
+from uptor_sim.perception import SensorParams
 from uptor_sim.skeletons import get_skeleton
 
 NAV17 = get_skeleton("nav17")
@@ -194,3 +197,53 @@ def test_catalog_train_and_test_splits_are_disjoint(data_root: Path) -> None:
     train = {e.clip_id for e in catalog("all", locomotion_only=True, split="train", root=data_root)}
     test = {e.clip_id for e in catalog("all", locomotion_only=True, split="test", root=data_root)}
     assert train and test and train.isdisjoint(test)
+
+
+NOISY = SensorParams(
+    rate_hz=8.0, timestamp_jitter_s=0.015, noise_sigma_m=0.06, noise_sigma_per_m=0.03, drop_rate=0.25,
+    mean_burst_frames=3.0, joint_dropout=0.15, min_visible_joints=6,
+)  # fmt: skip
+
+
+def test_sensor_windows_are_noisy_gappy_and_irregular_clean_ones_exact() -> None:
+    sensor = SensorCorruption((NOISY,), share=0.5, occlusion_p=1.0)
+    fixed = Augmentation(phase=False, rotate=False, translate_m=0.0, mirror_p=0.0, speed_range=(1.0, 1.0), warp=0.0,
+                         stop_p=0.0, scale_range=(1.0, 1.0))  # fmt: skip
+    dataset, plain = _dataset(augmentation=fixed, sensor=sensor, seed=2), _dataset(augmentation=fixed, seed=2)
+    rows = np.arange(len(dataset))
+    batch, truth = dataset[rows], plain[rows]
+    valid = batch["observed_valid"]
+    assert valid.shape == (len(rows), 10, 17) and np.all(batch["observed"][~valid] == 0.0)
+    intervals = np.diff(batch["observed_times"], axis=1)
+    irregular = np.abs(intervals - 0.1).max(axis=1) > 1e-6
+    assert 0.3 < irregular.mean() < 0.7  # about half the windows went through the 8 Hz sensor
+    assert np.all(valid[~irregular]) and (~valid[irregular]).mean() > 0.2  # dropouts, occlusion, drops, gaps
+    partial = valid.any(axis=2) & ~valid.all(axis=2)
+    assert partial[irregular].any()  # frames with some joints missing: the mask is per joint
+    error = np.linalg.norm(batch["observed"] - truth["observed"], axis=-1)
+    assert np.all(error[~irregular] < 1e-6) and np.median(error[irregular][valid[irregular]]) > 0.02
+    np.testing.assert_allclose(batch["future"], truth["future"], atol=1e-5)  # the future stays the true one
+
+
+def test_still_starts_find_standing_people() -> None:
+    protocol = get_protocol("nav-2s")
+    standing = phase_clip(walking_clip(30.0, 6.0, speed_m_s=0.0, clip_id="synthetic:s"), protocol, split="train")
+    walking = phase_clip(walking_clip(30.0, 20.0, clip_id="synthetic:w"), protocol, split="train")
+    ankles = (NAV17.index("r_ankle"), NAV17.index("l_ankle"))
+    assert still_starts(standing, 30, 10.0, root=0, ankles=ankles).size == standing.window_starts(30, 1).size > 0
+    assert still_starts(walking, 30, 10.0, root=0, ankles=ankles).size == 0
+    dataset = ForecastDataset([walking], protocol, still_clips=[standing], still_share=0.3)
+    stills = (dataset.index[:, 0] == 1).mean()
+    assert dataset.still_windows == 31 and 0.25 <= stills < 0.4  # repeated up to about the asked share
+
+
+def test_motion_augmentation_changes_speed_and_stops_people() -> None:
+    stop = Augmentation(phase=False, rotate=False, translate_m=0.0, mirror_p=0.0, stop_p=1.0, scale_range=(1.0, 1.0))
+    batch = _dataset(augmentation=stop, seed=4)[np.arange(0, 40)]
+    root = batch["future"][:, :, 0, :2]
+    assert np.all(np.linalg.norm(root[:, -1] - root[:, -3], axis=-1) < 1e-4)  # stopped and stays still
+    fast = Augmentation(phase=False, rotate=False, translate_m=0.0, mirror_p=0.0, speed_range=(1.25, 1.25), warp=0.0,
+                        stop_p=0.0, scale_range=(1.0, 1.0))  # fmt: skip
+    quick, plain = _dataset(augmentation=fast)[np.arange(0, 10)], _dataset()[np.arange(0, 10)]
+    travel = lambda b: np.linalg.norm(b["observed"][:, -1, 0, :2] - b["observed"][:, 0, 0, :2], axis=-1)  # noqa: E731
+    np.testing.assert_allclose(travel(quick), 1.25 * travel(plain), rtol=0.02)

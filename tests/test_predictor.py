@@ -12,6 +12,7 @@ from uptor_sim.errors import CheckpointError, DataFormatError
 from uptor_sim.forecast.predictor import (
     DEFAULT_CHECKPOINT,
     ConstantVelocityPredictor,
+    Forecast,
     History,
     Predictor,
     UPTorPredictor,
@@ -181,3 +182,52 @@ def test_default_checkpoint_loads_and_predicts() -> None:
     predictor = load_predictor("default")
     forecast = predictor.predict(_history(), 2.0)
     assert forecast.keypoints.shape == (3, 20, 17, 3) and forecast.defined.all()
+
+
+def test_forecasts_carry_a_spread_never_zero() -> None:
+    history = _history()
+    for predictor in (ConstantVelocityPredictor(), ZeroVelocityPredictor()):
+        forecast = predictor.predict(history, 2.0)
+        assert forecast.radius90.shape == (3, 20, 17) and forecast.radius90.dtype == np.float32
+        assert np.all(forecast.radius90 > forecast.radius50) and forecast.radius50.min() > 0.0
+    still = ZeroVelocityPredictor().predict(history, 2.0).radius90
+    assert np.all(still[:, -1] > ConstantVelocityPredictor().predict(history, 2.0).radius90[:, -1])
+    bare = Forecast(
+        np.zeros((2, 5, 17, 3), np.float32), 1.0 + np.arange(1, 6)[None].repeat(2, 0) / 10, np.ones(2, bool)
+    )
+    assert bare.radius90.shape == (2, 5, 17) and bare.radius90.min() > 0.0  # the documented default
+    with pytest.raises(DataFormatError, match="radius90"):
+        Forecast(bare.keypoints, bare.timestamps, bare.defined, NAV17, np.ones((2, 5), np.float32))
+
+
+def test_uptor_radius_is_the_calibrated_spread_head(tmp_path: Path) -> None:
+    config = UPTorConfig(**{**TINY.to_dict(), "spread_head": True})
+    torch.manual_seed(0)
+    model = UPTor(config, NAV17)
+    factors = {"0.5": [1.0] * 20, "0.9": [2.0 + 0.1 * k for k in range(20)]}
+    path = save_checkpoint(tmp_path / "spread.pt", model, config, "nav-2s", "nav17", {"spread_calibration": factors})
+    forecast = load_predictor(path).predict(_history(), 2.0)
+    np.testing.assert_allclose(forecast.radius50, 0.1, rtol=1e-4)  # the head starts at 10 cm
+    np.testing.assert_allclose(forecast.radius90[0, :, 0], 0.1 * np.array(factors["0.9"]), rtol=1e-4)
+
+
+def test_uptor_reads_per_joint_validity(checkpoint_path: Path) -> None:
+    history = _history(people=2)
+    valid = np.ones((2, 10, 17), dtype=bool)
+    valid[0, -1, 13] = False  # a wrist missing from the newest frame
+    keypoints = history.keypoints * valid[..., None]
+    partial = History(keypoints, history.timestamps, valid)
+    forecast = load_predictor(checkpoint_path).predict(partial, 2.0)
+    assert np.isfinite(forecast.keypoints).all() and forecast.defined.all()
+    _, grid_valid, _ = history_to_grid(partial, get_protocol("nav-2s"))
+    assert grid_valid.shape == (2, 10, 17) and not grid_valid[0, -1, 13] and grid_valid[0, -1, 12]
+
+
+def test_an_untrained_velocity_base_model_is_the_constant_velocity_baseline(tmp_path: Path) -> None:
+    config = UPTorConfig(**{**TINY.to_dict(), "velocity_base": True})
+    torch.manual_seed(0)
+    path = save_checkpoint(tmp_path / "cv.pt", UPTor(config, NAV17), config, "nav-2s", "nav17")
+    history = _history(people=4)
+    learned = load_predictor(path).predict(history, 2.0).keypoints
+    baseline = ConstantVelocityPredictor().predict(history, 2.0).keypoints
+    np.testing.assert_allclose(learned, baseline, atol=1e-3)  # the zero-initialised read-out adds nothing yet

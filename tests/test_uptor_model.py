@@ -299,3 +299,24 @@ def test_training_works_after_inference_mode_calls() -> None:
     loss = l2_loss(model.train()(observed, valid, obs_t, fut_t), torch.zeros(2, T_OUT, 17, 3))
     loss.backward()
     assert model.output.weight.grad is not None and torch.isfinite(model.output.weight.grad).all()
+
+
+def test_spread_head_gives_positive_scales_and_its_loss_finds_the_mean_error() -> None:
+    from uptor_sim.forecast.uptor import scale_loss
+
+    config = UPTorConfig(**{**SMALL.to_dict(), "spread_head": True})
+    model = UPTor(config, NAV17)
+    observed = torch.randn(3, T_IN, 17, 3)
+    times = (torch.arange(T_IN) - (T_IN - 1.0)).expand(3, -1) * DT_S
+    future = torch.arange(1, T_OUT + 1).expand(3, -1) * DT_S
+    pred, scale = model.forward_with_scale(observed, torch.ones(3, T_IN, dtype=torch.bool), times, future)
+    assert scale.shape == (3, T_OUT, 17) and torch.all(scale > 0)
+    assert (
+        UPTor(SMALL, NAV17).forward_with_scale(observed, torch.ones(3, T_IN, dtype=torch.bool), times, future)[1]
+        is None
+    )
+    target = pred.detach() + torch.randn_like(pred) * 0.3
+    mean_error = float((pred.detach() - target).norm(dim=-1).mean())
+    candidates = torch.linspace(0.05, 1.5, 200)
+    losses = [float(scale_loss(torch.full_like(scale, float(b)), pred, target)) for b in candidates]
+    assert abs(float(candidates[int(np.argmin(losses))]) - mean_error) < 0.02

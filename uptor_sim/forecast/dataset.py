@@ -479,8 +479,9 @@ class ForecastDataset(Dataset):
             [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(standing)] + [np.zeros((0, 2), np.int64)]
         ).astype(np.int64)
         self.still_windows = len(still)
-        if still_share > 0.0 and len(still):
-            copies = max(0, int(np.ceil(still_share * len(index) / (1.0 - still_share) / len(still))) - 1)
+        if 0.0 < still_share < 1.0 and len(still):
+            wanted = still_share * (len(index) - len(still)) / (1.0 - still_share)  # standing windows to reach it
+            copies = max(1, round(wanted / len(still))) - 1  # every standing window is in the index once already
             index = np.concatenate([index, np.tile(still, (copies, 1))])
         self.index = index
         if not len(self.index):

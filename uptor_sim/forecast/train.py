@@ -112,11 +112,16 @@ def git_commit(cwd: Path | None = None) -> str:
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+WARMUP_TIME_SHARE = 0.05
+
+
 def _schedule(step: int, total: int, warmup: int, time_progress: float = 0.0) -> float:
     """Linear warm-up, then cosine decay to 5 % of the peak learning rate over the steps or, when a time budget
-    binds first, over the time (``time_progress``: share of the budget used), so a budget still ends decayed."""
-    if step < warmup:
-        return (step + 1) / warmup
+    binds first, over the time (``time_progress``: share of the budget used), so a budget still ends decayed;
+    the warm-up then lasts at most the first 5 % of the budget."""
+    warming = max((step + 1) / warmup, time_progress / WARMUP_TIME_SHARE)
+    if warming < 1.0:
+        return warming
     progress = min(1.0, max((step - warmup) / max(1, total - warmup), time_progress))
     return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress))
 

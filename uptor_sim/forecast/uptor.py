@@ -13,7 +13,10 @@ Beyond the paper, missing frames are native input: invalid frames are never
 attended to, invalid joints carry a learned "missing" embedding, and both the
 temporal encodings and the relative distances come from real timestamps, so
 gappy and irregular histories need no interpolation. Inputs and outputs are in
-the canonical frame of :mod:`uptor_sim.forecast.transform`. See docs/model.md.
+the canonical frame of :mod:`uptor_sim.forecast.transform`. With ``velocity_base`` the
+read-out is an offset from the last pose carried at the root's least-squares velocity (the
+constant-velocity baseline), and ``spread_head`` adds the expected error per step and joint.
+See docs/model.md.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ class UPTorConfig:
     max_relative_distance: int = 20
     use_graph: bool = True  # False: a linear joint embedding instead of the graph network (ablation)
     spread_head: bool = False  # a per-step, per-joint error scale beside the pose (the named configurations have it)
+    velocity_base: bool = False  # outputs are offsets from the last pose carried at the root's fitted velocity
     time_unit_s: float = 0.1  # nominal frame interval; timestamps are measured in these units
 
     def __post_init__(self) -> None:
@@ -91,9 +95,16 @@ class UPTorConfig:
 
 
 _NAMED: dict[str, UPTorConfig] = {
-    "paper": UPTorConfig(spread_head=True),
+    "paper": UPTorConfig(spread_head=True, velocity_base=True),
     "compact": UPTorConfig(
-        joint_dim=12, num_heads=4, num_encoder_layers=2, num_decoder_layers=1, ff_dim=512, gat_heads=2, spread_head=True
+        joint_dim=12,
+        num_heads=4,
+        num_encoder_layers=2,
+        num_decoder_layers=1,
+        ff_dim=512,
+        gat_heads=2,
+        spread_head=True,
+        velocity_base=True,
     ),
 }
 
@@ -405,7 +416,13 @@ class UPTor(nn.Module):
         x = self.decoder_norm(self._decoder_pass(queries, future_times_s, encoded, graph, frame_valid))
         offsets = self.output(x).view(batch, -1, *base.shape[1:])
         scale = self.spread(x).clamp(-7.0, 3.0).exp() if self.spread is not None else None
-        return base[:, None] + offsets, scale
+        start = base[:, None]
+        if self.config.velocity_base:
+            velocity = _root_velocity(
+                observed[..., self.skeleton.root, :], joint_valid[..., self.skeleton.root], obs_times_s
+            )
+            start = start + future_times_s[..., None, None].to(base.dtype) * velocity[:, None, None, :]
+        return start + offsets, scale
 
     def encode(self, observed: Tensor, valid: Tensor, obs_times_s: Tensor) -> Tensor:
         """Encoder outputs ``[B, T_in, D]``: output t depends only on observed frames up to t (causal)."""
@@ -492,6 +509,25 @@ def _last_valid_pose(observed: Tensor, joint_valid: Tensor) -> tuple[Tensor, Ten
     last = torch.where(joint_valid, frames, -1).amax(1)  # [B, J]
     index = last.clamp(min=0)[:, None, :, None].expand(-1, 1, -1, 3)
     return observed.gather(1, index)[:, 0], last >= 0
+
+
+VELOCITY_WINDOW_S = 0.4
+
+
+def _root_velocity(root: Tensor, valid: Tensor, times_s: Tensor) -> Tensor:
+    """Least-squares horizontal velocity ``[B, 3]`` of ``root [B, T, 3]`` over its valid frames of the last 0.4 s
+    (all its valid frames when fewer than two fall there); zero with fewer than two valid frames. The same fit as
+    the constant-velocity baseline, so the model starts from it and learns the corrections."""
+    recent = valid & (times_s >= times_s.masked_fill(~valid, -math.inf).amax(1, keepdim=True) - VELOCITY_WINDOW_S)
+    weight = torch.where((recent.sum(1, keepdim=True) >= 2), recent, valid).to(root.dtype)
+    count = weight.sum(1, keepdim=True).clamp_min(1.0)
+    t_mean = (weight * times_s).sum(1, keepdim=True) / count
+    x_mean = (weight[..., None] * root).sum(1, keepdim=True) / count[..., None]
+    dt = (times_s - t_mean) * weight
+    spread = (dt * (times_s - t_mean)).sum(1)
+    velocity = (dt[..., None] * (root - x_mean)).sum(1) / spread.clamp_min(1e-6)[:, None]
+    velocity = velocity * (spread > 1e-6)[:, None] * torch.tensor([1.0, 1.0, 0.0], dtype=root.dtype, device=root.device)
+    return velocity
 
 
 def l2_loss(pred: Tensor, target: Tensor, mask: Tensor | None = None) -> Tensor:
