@@ -22,9 +22,8 @@ from uptor_sim.bench.closed_loop import (
 from uptor_sim.bench.report import load_results, save_results, write_outputs
 from uptor_sim.bench.sweep import run_suite
 from uptor_sim.cli import main
-from uptor_sim.control.geometry import body_capsules, person_clearance
-from uptor_sim.control.planner import NAV17_RADII_M
 from uptor_sim.errors import ScenarioError
+from uptor_sim.geometry import NAV17_RADII_M, body_capsules, person_clearance
 from uptor_sim.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.data

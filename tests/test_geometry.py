@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uptor_sim.control.geometry import (
+from uptor_sim.geometry import (
     Capsules,
     body_capsules,
     clearance,

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from uptor_sim.errors import ScenarioError
+from uptor_sim.geometry import NAV17_BONE_RADII_M, bone_radii
 from uptor_sim.motion.clip import ClipMeta, MotionClip
-from uptor_sim.sim.humans import NAV17_BONE_RADII_M, People, ReplayedPerson, bone_radii, load_clip_ref
+from uptor_sim.sim.humans import People, ReplayedPerson, load_clip_ref
 from uptor_sim.skeletons import get_skeleton
 
 NAV17 = get_skeleton("nav17")

@@ -10,9 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from uptor_sim.control.geometry import body_capsules, clearance
 from uptor_sim.control.planner import (
-    NAV17_RADII_M,
     PLANNER_VARIANTS,
     CostToGo,
     HumanAwareController,
@@ -30,6 +28,7 @@ from uptor_sim.control.tracks import TrackMemory
 from uptor_sim.control.visibility import VisibilityMap
 from uptor_sim.errors import ScenarioError, UptorSimError
 from uptor_sim.forecast.predictor import ConstantVelocityPredictor, Forecast, History, ZeroVelocityPredictor
+from uptor_sim.geometry import NAV17_RADII_M, body_capsules, clearance
 from uptor_sim.sim.robot import DiffDriveController
 from uptor_sim.sim.scenario import RobotConfig
 from uptor_sim.sim.sensor import SensorConfig

@@ -55,7 +55,7 @@ _PUBLIC: dict[str, str] = {
     "HumanNavEnv": "uptor_sim.envs.nav",
     "RewardConfig": "uptor_sim.envs.nav",
     # control and benchmark
-    "clearance": "uptor_sim.control.geometry",
+    "clearance": "uptor_sim.geometry",
     "HumanAwareController": "uptor_sim.control.planner",
     "PlannerConfig": "uptor_sim.control.planner",
     "PLANNER_VARIANTS": "uptor_sim.control.planner",

@@ -26,9 +26,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from uptor_sim.bench.metrics import EpisodeStates, social_metrics
-from uptor_sim.control.geometry import body_capsules, person_clearance
 from uptor_sim.control.planner import (
-    NAV17_RADII_M,
     CostToGo,
     Forecaster,
     HumanAwareController,
@@ -41,6 +39,7 @@ from uptor_sim.control.planner import (
 from uptor_sim.errors import ScenarioError
 from uptor_sim.forecast.metrics import step_errors
 from uptor_sim.forecast.predictor import Predictor
+from uptor_sim.geometry import NAV17_RADII_M, body_capsules, person_clearance
 from uptor_sim.resources import scenarios_dir, suites_file
 from uptor_sim.sim.robot import ROBOT_HEIGHT_M
 from uptor_sim.sim.scenario import Scenario, load_scenario

@@ -34,17 +34,17 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from uptor_sim.control.geometry import (
+from uptor_sim.control.tracks import PeopleForecast, TrackMemory, resample_poses
+from uptor_sim.control.visibility import VisibilityMap
+from uptor_sim.errors import ScenarioError, UptorSimError
+from uptor_sim.forecast.predictor import History, Predictor, interpolate_gaps
+from uptor_sim.geometry import (
+    NAV17_RADII_M,
     disk_box_distance,
     disk_circle_distance,
     disk_interior_distance,
     vertical_segment_distance,
 )
-from uptor_sim.control.tracks import PeopleForecast, TrackMemory, resample_poses
-from uptor_sim.control.visibility import VisibilityMap
-from uptor_sim.errors import ScenarioError, UptorSimError
-from uptor_sim.forecast.predictor import History, Predictor, interpolate_gaps
-from uptor_sim.sim.humans import bone_radii
 from uptor_sim.skeletons import get_skeleton
 
 if TYPE_CHECKING:
@@ -73,7 +73,6 @@ __all__ = [
 PREDICTOR_NAMES = ("none", "constant_velocity", "uptor", "oracle", "oracle_privileged")
 NAV17 = get_skeleton("nav17")
 NAV17_EDGES = np.asarray(NAV17.edges, dtype=np.int64)
-NAV17_RADII_M = bone_radii(NAV17).astype(np.float32)
 _UNSEEN_SPACING_S = 0.1  # time step given to history slots no frame has reached yet (they are invalid)
 
 

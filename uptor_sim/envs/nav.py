@@ -23,8 +23,8 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from uptor_sim.control.geometry import vertical_segment_distance
 from uptor_sim.errors import ActionError, ConfigError, ScenarioError, UptorSimError
+from uptor_sim.geometry import vertical_segment_distance
 from uptor_sim.sim.humans import People
 from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, Robot
 from uptor_sim.sim.scenario import Scenario, load_scenario, random_scenario

@@ -28,20 +28,19 @@ from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol
 import numpy as np
 
 from uptor_sim.errors import ScenarioError, UptorSimError
+from uptor_sim.geometry import bone_radii
 from uptor_sim.motion.clip import MotionClip
 from uptor_sim.motion.io import load_clip
 from uptor_sim.motion.sources import CatalogEntry, catalog, data_root
-from uptor_sim.skeletons import Skeleton, get_skeleton, joint_map
+from uptor_sim.skeletons import Skeleton
 
 if TYPE_CHECKING:
     from uptor_sim.sim.scenario import Scenario
 
 __all__ = [
     "HEADING_WINDOW_S",
-    "NAV17_BONE_RADII_M",
     "People",
     "ReplayedPerson",
-    "bone_radii",
     "cached_catalog",
     "load_clip_ref",
     "resolve_clip",
@@ -59,18 +58,6 @@ LOOP_MIN_S = 1.0  # a loop is at least this long
 LOCOMOTION_SPEED_MPS = 0.3  # clips whose median root speed is below this are not walks: the loop keeps their start
 CRUISE_FRACTION = 0.7  # a walk's steady stretch is where its smoothed root speed is at least this share of the median
 SPEED_SMOOTHING_S = 0.5  # window of the moving average of the root speed
-
-# Capsule radius of each nav17 bone, keyed by the bone's child joint.
-NAV17_BONE_RADII_M: dict[str, float] = {
-    "r_hip": 0.09, "r_knee": 0.07, "r_ankle": 0.05,
-    "l_hip": 0.09, "l_knee": 0.07, "l_ankle": 0.05,
-    "spine": 0.13, "thorax": 0.14, "neck": 0.06, "head": 0.10,
-    "l_shoulder": 0.06, "l_elbow": 0.045, "l_wrist": 0.04,
-    "r_shoulder": 0.06, "r_elbow": 0.045, "r_wrist": 0.04,
-}  # fmt: skip
-EXTREMITY_RADIUS_M = 0.03  # hands, fingers, toes: bones beyond the last nav17 joint of a limb
-UNMAPPED_RADIUS_M = 0.05  # every bone of a skeleton that does not map onto nav17
-
 
 class PlacementLike(Protocol):
     """Anything with a start position in metres and a heading in radians (e.g. a scenario's ``Placement``)."""
@@ -117,36 +104,6 @@ def load_clip_ref(ref: str) -> MotionClip:
     return _load(str(resolve_clip(ref)))
 
 
-# --- bone geometry --------------------------------------------------------------------------------
-
-
-def bone_radii(skeleton: Skeleton) -> np.ndarray:
-    """``[E]`` capsule radius of every bone of ``skeleton``, in edge order.
-
-    A bone of another skeleton takes the radius of the nav17 bone it lies on: the one ending at
-    its child joint's nav17 equivalent, else at the nearest mapped joint below it; bones below
-    every mapped joint (hands, toes) are extremities.
-    """
-    nav17 = get_skeleton("nav17")
-    try:
-        mapping = joint_map(skeleton, nav17)
-    except UptorSimError:
-        return np.full(len(skeleton.edges), UNMAPPED_RADIUS_M)
-    nav_name = {int(j): nav17.names[n] for n, j in enumerate(mapping)}
-    children: dict[int, list[int]] = {j: [] for j in range(skeleton.num_joints)}
-    for parent, child in skeleton.edges:
-        children[parent].append(child)
-
-    def radius_below(joint: int) -> float:
-        frontier = [joint]
-        while frontier:
-            hit = next((nav_name[j] for j in frontier if j in nav_name and nav_name[j] in NAV17_BONE_RADII_M), None)
-            if hit is not None:
-                return NAV17_BONE_RADII_M[hit]
-            frontier = [c for j in frontier for c in children[j]]
-        return EXTREMITY_RADIUS_M
-
-    return np.asarray([radius_below(child) for _, child in skeleton.edges])
 
 
 def _travel_heading(track: np.ndarray, root: int, facing: np.ndarray, frame: int, rate_hz: float, sign: int) -> float:

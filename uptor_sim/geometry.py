@@ -1,4 +1,7 @@
-"""Distances between the robot's footprint and human body capsules, vectorised over people, bones and time.
+"""Body capsules and distances: bone radii, and the robot footprint to capsules, vectorised over people and time.
+
+The one home of the body's geometry, below ``sim``, ``control`` and ``envs`` (numpy and skeletons only):
+:func:`bone_radii` gives every bone's capsule radius (``NAV17_RADII_M`` for nav17), the rest measures.
 
 The robot is a solid vertical cylinder: a disk of radius ``r`` centred at ``(x, y)`` swept over the height
 range ``[z0, z1]``. A person is a set of capsules, one per bone: the points within ``radius`` of the segment
@@ -23,11 +26,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uptor_sim.skeletons import Skeleton, get_skeleton
+from uptor_sim.errors import UptorSimError
+from uptor_sim.skeletons import Skeleton, get_skeleton, joint_map
 
 __all__ = [
+    "EXTREMITY_RADIUS_M",
+    "NAV17_BONE_RADII_M",
+    "NAV17_RADII_M",
+    "UNMAPPED_RADIUS_M",
     "Capsules",
     "body_capsules",
+    "bone_radii",
     "clearance",
     "cylinder_segment_distance",
     "disk_box_distance",
@@ -40,6 +49,50 @@ __all__ = [
     "surface_distance",
     "vertical_segment_distance",
 ]
+
+# Capsule radius of each nav17 bone, keyed by the bone's child joint.
+NAV17_BONE_RADII_M: dict[str, float] = {
+    "r_hip": 0.09, "r_knee": 0.07, "r_ankle": 0.05,
+    "l_hip": 0.09, "l_knee": 0.07, "l_ankle": 0.05,
+    "spine": 0.13, "thorax": 0.14, "neck": 0.06, "head": 0.10,
+    "l_shoulder": 0.06, "l_elbow": 0.045, "l_wrist": 0.04,
+    "r_shoulder": 0.06, "r_elbow": 0.045, "r_wrist": 0.04,
+}  # fmt: skip
+EXTREMITY_RADIUS_M = 0.03  # hands, fingers, toes: bones beyond the last nav17 joint of a limb
+UNMAPPED_RADIUS_M = 0.05  # every bone of a skeleton that does not map onto nav17
+
+
+def bone_radii(skeleton: Skeleton) -> np.ndarray:
+    """``[E]`` capsule radius of every bone of ``skeleton``, in edge order.
+
+    A bone of another skeleton takes the radius of the nav17 bone it lies on: the one ending at
+    its child joint's nav17 equivalent, else at the nearest mapped joint below it; bones below
+    every mapped joint (hands, toes) are extremities.
+    """
+    nav17 = get_skeleton("nav17")
+    try:
+        mapping = joint_map(skeleton, nav17)
+    except UptorSimError:
+        return np.full(len(skeleton.edges), UNMAPPED_RADIUS_M)
+    nav_name = {int(j): nav17.names[n] for n, j in enumerate(mapping)}
+    children: dict[int, list[int]] = {j: [] for j in range(skeleton.num_joints)}
+    for parent, child in skeleton.edges:
+        children[parent].append(child)
+
+    def radius_below(joint: int) -> float:
+        frontier = [joint]
+        while frontier:
+            hit = next((nav_name[j] for j in frontier if j in nav_name and nav_name[j] in NAV17_BONE_RADII_M), None)
+            if hit is not None:
+                return NAV17_BONE_RADII_M[hit]
+            frontier = [c for j in frontier for c in children[j]]
+        return EXTREMITY_RADIUS_M
+
+    return np.asarray([radius_below(child) for _, child in skeleton.edges])
+
+
+NAV17_RADII_M = bone_radii(get_skeleton("nav17")).astype(np.float32)
+"""``[16]`` capsule radius of each nav17 bone, in edge order (float32 metres)."""
 
 _EPS_M2 = 1e-12  # squared length below which a segment is a point
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
