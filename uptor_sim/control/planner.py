@@ -45,6 +45,7 @@ from uptor_sim.geometry import (
     disk_interior_distance,
     vertical_segment_distance,
 )
+from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M, ROBOT_HEIGHT_M
 from uptor_sim.skeletons import get_skeleton
 
 if TYPE_CHECKING:
@@ -85,8 +86,8 @@ class PlannerConfig(BaseModel):
     num_speeds: int = Field(6, ge=2, description="forward target speeds from 0 to the maximum (plus one reverse)")
     num_turn_rates: int = Field(15, ge=3, description="target turn rates from -max to +max (odd keeps 0)")
     straighten_after_s: tuple[float, ...] = Field((0.6, 1.2), description="turns that straighten after these")
-    robot_radius_m: float = Field(0.35, gt=0, description="footprint radius of the robot's body")
-    robot_height_range_m: tuple[float, float] = Field((0.0, 0.35), description="the body's extent in z")
+    robot_radius_m: float = Field(FOOTPRINT_RADIUS_M, gt=0, description="footprint radius of the robot's body")
+    robot_height_range_m: tuple[float, float] = Field((0.0, ROBOT_HEIGHT_M), description="the body's extent in z")
     personal_space_m: float = Field(0.5, ge=0, description="clearance the robot wants to leave every person")
     hard_margin_m: float = Field(0.1, ge=0, description="forecast clearance below which a rollout is rejected")
     static_margin_m: float = Field(0.15, ge=0, description="distance to walls and obstacles below which cost grows")
