@@ -37,6 +37,7 @@ from uptor_sim.bench.closed_loop import (
 )
 from uptor_sim.bench.records import RecordLog, existing_records
 from uptor_sim.control.planner import Forecaster, make_forecaster, planner_config
+from uptor_sim.control.policy import check_planner, is_policy_spec, planner_label, policy_file
 from uptor_sim.errors import ScenarioError, SweepError, UptorSimError
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "run_suite",
     "run_sweep",
     "run_task",
+    "stream_tasks",
     "suite_task",
     "suite_tasks",
 ]
@@ -64,7 +66,7 @@ class EpisodeTask:
 
     scenario: str  # a scenario file
     predictor: str  # a predictor name, a checkpoint path, or LABEL=SOURCE
-    planner: str = DEFAULT_PLANNER  # a name of control.planner.PLANNER_VARIANTS
+    planner: str = DEFAULT_PLANNER  # a name of control.planner.PLANNER_VARIANTS, straight, or LABEL=policy.zip
     sensor: str = SCENARIO_SENSOR  # a sensor preset replacing the scenario's sensor, or "scenario"
     drop_rate: float | None = None  # replaces the sensor's whole-frame drop rate
     seed: int = 0
@@ -76,7 +78,8 @@ class EpisodeTask:
         """The task's identity in a sweep's records, e.g. ``crossing/uptor/sampling/kinect-metrabs/drop0.2/seed3``."""
         drop = "scenario" if self.drop_rate is None else f"{self.drop_rate:g}"
         label = predictor_label(self.predictor)[0]
-        return f"{Path(self.scenario).stem}/{label}/{self.planner}/{self.sensor}/drop{drop}/seed{self.seed}"
+        planner = planner_label(self.planner)
+        return f"{Path(self.scenario).stem}/{label}/{planner}/{self.sensor}/drop{drop}/seed{self.seed}"
 
     def settings(self) -> dict[str, Any]:
         """What a stored record must match to stand for this task on resume: the task and its inputs' contents."""
@@ -86,6 +89,7 @@ class EpisodeTask:
             "predictor": self.predictor,
             "predictor_sha256": _file_sha256(_predictor_file(self.predictor)),
             "planner": self.planner,
+            "planner_sha256": _file_sha256(policy_file(self.planner)),
             "sensor": self.sensor,
             "drop_rate": self.drop_rate,
             "seed": self.seed,
@@ -142,7 +146,7 @@ def episode_arguments(task: EpisodeTask, forecaster: Forecaster | None = None) -
         "sensor": None if task.sensor == SCENARIO_SENSOR else task.sensor,
         "jitter": task.jitter,
         "time_limit_s": task.time_limit_s,
-        "config": planner_config(task.planner),
+        "config": None if is_policy_spec(task.planner) else planner_config(task.planner),
         "predictor_name": predictor_label(task.predictor)[0],
         "planner": task.planner,
     }
@@ -164,7 +168,7 @@ def check_tasks(tasks: Sequence[EpisodeTask]) -> None:
     if duplicates:
         raise SweepError(f"the sweep lists the same task more than once: {duplicates[0]}")
     for name in dict.fromkeys(task.planner for task in tasks):
-        planner_config(name)
+        check_planner(name)
     for spec in dict.fromkeys(task.predictor for task in tasks):
         _forecaster(spec)
     episodes = dict.fromkeys((t.scenario, t.sensor, t.drop_rate, t.time_limit_s, t.jitter) for t in tasks)
@@ -216,7 +220,11 @@ def _exit_when_closed(lifeline: multiprocessing.connection.Connection) -> None:
     threading.Thread(target=watch, name="lifeline", daemon=True).start()
 
 
-def _worker_main(tasks: multiprocessing.connection.Connection, lifeline: multiprocessing.connection.Connection) -> None:
+def _worker_main(
+    tasks: multiprocessing.connection.Connection,
+    lifeline: multiprocessing.connection.Connection,
+    runner: Callable[[Any], Any] = run_task,
+) -> None:
     """A worker process: run the tasks received on ``tasks`` one by one and send back each record or failure."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the main one decides
     _exit_when_closed(lifeline)
@@ -227,7 +235,7 @@ def _worker_main(tasks: multiprocessing.connection.Connection, lifeline: multipr
         except EOFError:
             return
         try:
-            outcome: EpisodeResult | TaskFailure = run_task(task)
+            outcome: Any = runner(task)
         except Exception as exc:
             outcome = TaskFailure(_picklable(exc), traceback.format_exc())
         tasks.send((key, outcome))
@@ -255,12 +263,13 @@ class LocalBackend:
 
     Each process loads a predictor once and uses one torch thread. A worker exits when the main process closes
     its lifeline pipe or dies, so neither :meth:`close` nor a SIGKILL of the main process leaves workers behind.
+    A task is an episode unless ``runner`` (a picklable function of a task) says otherwise, e.g. a training run.
     """
 
-    def __init__(self, workers: int = 1) -> None:
+    def __init__(self, workers: int = 1, runner: Callable[[Any], Any] = run_task) -> None:
         if workers < 1:
             raise SweepError(f"workers: expected at least 1, found {workers}")
-        self.workers = workers
+        self.workers, self._runner = workers, runner
         self._queue: collections.deque[tuple[str, EpisodeTask]] = collections.deque()
         self._pool: list[_Worker] = []
         self._main_threads = _single_thread() if workers == 1 else None
@@ -275,7 +284,7 @@ class LocalBackend:
         if self.workers == 1:
             key, task = self._queue.popleft()
             try:
-                return key, run_task(task)
+                return key, self._runner(task)
             except Exception as exc:
                 return key, TaskFailure(exc, traceback.format_exc())
         self._dispatch()
@@ -283,19 +292,20 @@ class LocalBackend:
         if not busy:
             raise SweepError("no task is running: nothing to wait for")
         ready = multiprocessing.connection.wait([w.tasks for w in busy] + [w.process.sentinel for w in busy])
+        lost = next((w for w in busy if w.process.sentinel in ready), None)
         for worker in busy:
             if worker.tasks in ready:
                 try:
                     key, outcome = worker.tasks.recv()
-                except EOFError:
-                    break  # died while answering: handled as a lost worker below
+                except (EOFError, OSError):
+                    lost = worker  # it died before answering
+                    break
                 worker.key = None
                 return key, outcome
-        worker = next(w for w in busy if w.process.sentinel in ready or not w.process.is_alive())
-        worker.process.join()
-        key, worker.key = worker.key, None
-        self._retire(worker)
-        return key, TaskFailure(None, f"worker process {worker.process.pid} exited with {worker.process.exitcode}")
+        assert lost is not None and lost.key is not None
+        key = lost.key
+        self._retire(lost)
+        return key, TaskFailure(None, f"worker process {lost.process.pid} exited with {lost.process.exitcode}")
 
     def _dispatch(self) -> None:
         """Give queued tasks to idle workers, starting workers up to ``self.workers``."""
@@ -305,13 +315,19 @@ class LocalBackend:
                 idle = self._start_worker()
             if idle is None:
                 return
-            idle.key, task = self._queue.popleft()
-            idle.tasks.send((idle.key, task))
+            key, task = self._queue.popleft()
+            try:
+                idle.tasks.send((key, task))
+            except OSError:  # the worker died while idle: start another for the task
+                self._queue.appendleft((key, task))
+                self._retire(idle)
+                continue
+            idle.key = key
 
     def _start_worker(self) -> _Worker:
         mine, theirs = self._context.Pipe()
         lifeline_r, lifeline_w = self._context.Pipe(duplex=False)
-        process = self._context.Process(target=_worker_main, args=(theirs, lifeline_r), daemon=True)
+        process = self._context.Process(target=_worker_main, args=(theirs, lifeline_r, self._runner), daemon=True)
         process.start()
         theirs.close()
         lifeline_r.close()
@@ -320,8 +336,10 @@ class LocalBackend:
         return worker
 
     def _retire(self, worker: _Worker) -> None:
-        worker.tasks.close()
+        """Forget a dead worker (its process is reaped)."""
         worker.lifeline.close()
+        worker.process.join(timeout=5.0)
+        worker.tasks.close()
         self._pool.remove(worker)
 
     def close(self) -> None:
@@ -409,17 +427,35 @@ def run_sweep(
     check_tasks(tasks)
     if replace:
         log.clear()
+    stream_tasks(tasks, log, done, backend or LocalBackend(workers), retries=retries, progress=progress)
+    return [done[task.key] for task in tasks]
+
+
+def stream_tasks(
+    tasks: Sequence[Any],
+    log: RecordLog,
+    done: dict[str, Any],
+    backend: Backend,
+    *,
+    retries: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
+    """Run the ``tasks`` (each with a ``key``) not yet in ``done`` on ``backend``, appending each result to ``log``
+    and to ``done`` as it finishes; the backend is closed at the end, whatever happens.
+
+    A task whose worker died is run again up to ``retries`` times; an error raised by a task stops the run, and
+    SIGINT and SIGTERM stop it too (:class:`SweepInterrupted`). Episodes and training runs alike go through here.
+    """
     by_key = {task.key: task for task in tasks}
-    pending = [task for task in tasks if task.key not in done]
     attempts = collections.Counter[str]()
     if progress is not None:
         progress(len(done), len(tasks))
     with _StopOnSignals():
-        backend = backend or LocalBackend(workers)
         try:
             with log.appending():
-                for task in pending:
-                    backend.submit(task.key, task)
+                for task in tasks:
+                    if task.key not in done:
+                        backend.submit(task.key, task)
                 while len(done) < len(tasks):
                     key, outcome = backend.next_done()
                     if isinstance(outcome, TaskFailure):
@@ -436,7 +472,6 @@ def run_sweep(
             raise SweepInterrupted(stop.signal_name, len(done), len(tasks), log.path) from None
         finally:
             backend.close()
-    return [done[task.key] for task in tasks]
 
 
 def _task_error(key: str, failure: TaskFailure) -> BaseException:
@@ -512,34 +547,39 @@ def run_suite(
     resume: bool = False,
     replace: bool = False,
     progress: bool = True,
+    backend: Backend | None = None,
 ) -> list[EpisodeResult]:
     """Run every combination of a suite into ``OUT/results.jsonl`` (see :func:`run_sweep`), with a progress bar.
 
     ``predictors`` are names or checkpoint paths, optionally labelled (``uptor=path/to.pt``); ``seeds`` is a
-    count (seeds 0..n-1) or the seeds themselves. Records come back in task order.
+    count (seeds 0..n-1) or the seeds themselves; ``backend`` (e.g. a Ray one) replaces the local ``workers``.
+    Records come back in task order.
     """
     suite = load_suite(suite) if isinstance(suite, str) else suite
     seeds = range(seeds) if isinstance(seeds, int) else seeds
     tasks = suite_tasks(suite, predictors, drop_rates, seeds, planners=planners, sensors=sensors)
     with _ProgressBar(f"closed loop ({suite.name})", progress) as bar:
-        return run_sweep(tasks, out_dir, workers=workers, resume=resume, replace=replace, progress=bar)
+        return run_sweep(tasks, out_dir, backend=backend, workers=workers, resume=resume, replace=replace, progress=bar)
 
 
 class _ProgressBar:
-    """A callable ``(done, total)`` that moves a tqdm bar, or None when disabled."""
+    """A callable ``(done, total)`` moving a :func:`uptor_sim.progress.progress` bar (None when disabled)."""
 
     def __init__(self, description: str, enabled: bool) -> None:
-        self.description, self.enabled, self.bar = description, enabled, None
+        self.description, self.enabled = description, enabled
+        self.bar: Any = None
+        self.shown = 0
 
     def __enter__(self) -> Callable[[int, int], None] | None:
         return self.update if self.enabled else None
 
     def update(self, done: int, total: int) -> None:
         if self.bar is None:
-            from tqdm import tqdm
+            from uptor_sim.progress import progress
 
-            self.bar = tqdm(total=total, initial=done, desc=self.description, unit="episode")
-        self.bar.update(done - self.bar.n)
+            self.bar = progress(total=total, desc=self.description, unit="episode")
+        self.bar.update(done - self.shown)
+        self.shown = done
 
     def __exit__(self, *exc: object) -> None:
         if self.bar is not None:
