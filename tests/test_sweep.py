@@ -10,9 +10,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -21,7 +23,7 @@ import pytest
 
 from uptor_sim.bench.closed_loop import TIMING_FIELDS, EpisodeResult, load_suite
 from uptor_sim.bench.records import RESULTS_JSONL, RecordLog, read_records, write_atomic
-from uptor_sim.bench.sweep import EpisodeTask, TaskFailure, run_sweep, suite_tasks
+from uptor_sim.bench.sweep import EpisodeTask, LocalBackend, TaskFailure, run_sweep, suite_tasks
 from uptor_sim.errors import ScenarioError, SweepError
 
 SHORT_S = 3.0  # time limit of the real episodes here: enough for the robot to meet the person
@@ -162,6 +164,25 @@ def test_records_are_bit_identical_with_one_or_two_workers(data_root: Path, tmp_
     assert stripped(lines_one) == stripped(lines_two)  # the JSON text of every float, so every bit
     assert len(lines_one) == len(tasks) and [r.seed for r in one] == [r.seed for r in two]
     assert all(r.forecasts > 0 for r in one) and {r.predictor for r in two} == {"constant_velocity", "uptor"}
+
+
+def test_a_worker_killed_mid_episode_is_replaced_and_its_task_run_again(data_root: Path, tmp_path: Path) -> None:
+    tasks = _tiny_tasks(["none"], [0.0], 1)[:1]
+    backend = LocalBackend(workers=2)
+    killed: list[int] = []
+
+    def kill_first_worker() -> None:
+        while not backend.worker_pids():
+            time.sleep(0.05)
+        killed.append(backend.worker_pids()[0])
+        os.kill(killed[0], signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_first_worker)
+    killer.start()
+    (result,) = run_sweep(tasks, tmp_path, backend=backend)
+    killer.join()
+    assert result.steps > 0 and len(killed) == 1  # the sweep finished although its first worker was killed
+    assert not _alive(set(killed))
 
 
 # --- a benchmark process stopped mid-sweep ----------------------------------------------------------------------

@@ -279,6 +279,10 @@ class LocalBackend:
     def submit(self, key: str, task: EpisodeTask) -> None:
         self._queue.append((key, task))
 
+    def worker_pids(self) -> list[int]:
+        """The process ids of the running workers (none with ``workers=1``)."""
+        return [worker.process.pid for worker in self._pool]
+
     def next_done(self) -> tuple[str, EpisodeResult | TaskFailure]:
         """Block until a task finishes; its key and record (or failure)."""
         if self.workers == 1:
