@@ -17,11 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from uptor_sim.cli.args import file_with_suffix, fraction, output_folder, positive_int
+from uptor_sim.errors import ConfigError
 
 DEFAULT_PREDICTORS = "none,constant_velocity,uptor,oracle,oracle_privileged"
 DEFAULT_SENSORS = "kinect-metrabs"
 DEFAULT_DROP_RATES = "0,0.2,0.5"
-DEFAULT_SEEDS = 10  # docs/control.md, "How many seeds": the pilot's estimate for a 10-point collision difference
+DEFAULT_SEEDS = 23  # docs/control.md, "How many seeds": the pilot's estimate for a 10-point collision difference
 
 
 def _names(text: str) -> list[str]:
@@ -70,7 +71,8 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
         "--planners",
         type=_names,
         default=_names("sampling"),
-        help="comma-separated planner variants of control.planner.PLANNER_VARIANTS (default sampling)",
+        help="comma-separated planners: variants of control.planner.PLANNER_VARIANTS, straight (straight to the "
+        "goal), or a learned LABEL=DIR/policy.zip of train-planner (default sampling)",
     )
     parser.add_argument(
         "--sensors",
@@ -92,7 +94,20 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
         default=DEFAULT_SEEDS,
         help=f"seeds per combination, 0..N-1 (default {DEFAULT_SEEDS}, see docs/control.md)",
     )
-    parser.add_argument("--workers", type=positive_int, default=2, help="local worker processes (default 2)")
+    parser.add_argument(
+        "--workers", type=positive_int, default=2, help="local worker processes, or Ray tasks at once (default 2)"
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="run the episodes in local worker processes or as Ray tasks (docs/scaling.md; default local)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the Ray cluster to use (auto, HOST:PORT or ray://HOST:10001; default a local Ray)",
+    )
     parser.add_argument(
         "--out",
         type=output_folder,
@@ -171,6 +186,8 @@ def _command(args: argparse.Namespace, *, resume: bool) -> str:
         "--reference",
         args.reference,
     ]
+    if args.backend != "local":
+        parts += ["--backend", args.backend, *(["--address", args.address] if args.address else [])]
     return shlex.join([*parts, *(["--resume"] if resume else [])])
 
 
@@ -189,6 +206,7 @@ def _bench(args: argparse.Namespace) -> int:
         f"{len(args.sensors)} sensors x {len(args.drop_rates)} drop rates x {args.seeds} seeds"
     )
     print(f"suite {suite.name}: {grid} = {len(tasks)} episodes on {args.workers} workers, into {args.out}")
+    backend = _backend(args)
     start = time.perf_counter()
     try:
         results = run_suite(
@@ -201,6 +219,7 @@ def _bench(args: argparse.Namespace) -> int:
             planners=args.planners,
             sensors=args.sensors,
             resume=args.resume,
+            backend=backend,
         )
     except SweepInterrupted as stop:
         print(f"uptor-sim: {stop}\nresume with: {_command(args, resume=True)}", file=sys.stderr)
@@ -214,6 +233,7 @@ def _bench(args: argparse.Namespace) -> int:
         "drop_rates": args.drop_rates,
         "seeds": list(range(args.seeds)),
         "workers": args.workers,
+        "backend": args.backend,
         "reference": args.reference,
         "wall_s": round(wall_s, 1),
         "command": _command(args, resume=False),
@@ -225,6 +245,19 @@ def _bench(args: argparse.Namespace) -> int:
     for path in _record_closest(tasks, results, args.rerun_episodes, args.out / "episodes"):
         print(f"wrote {path}")
     return 0
+
+
+def _backend(args: argparse.Namespace) -> Any:
+    """The Ray backend (connected or started now, so that start-up is not counted as sweep time), or None: local."""
+    if args.backend == "local":
+        if args.address is not None:
+            raise ConfigError("--address: only with --backend ray")
+        return None
+    from uptor_sim.bench.ray_backend import RayBackend
+
+    backend = RayBackend(args.workers, address=args.address)
+    print(f"ray: {backend.cluster_cpus:g} CPUs, {backend.workers} tasks at once")
+    return backend
 
 
 def print_summary(summary: dict[str, Any]) -> None:
