@@ -144,3 +144,41 @@ def test_run_with_rerun_and_plot_runs_the_episode_once(
         == 0
     )
     assert len(calls) == 1 and rrd.stat().st_size > 10_000 and png.stat().st_size > 10_000
+
+
+@pytest.mark.data
+def test_bench_records_the_closest_calls_and_reports_per_sensor_track(
+    data_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from uptor_sim.bench.closed_loop import load_suite
+
+    suites = tmp_path / "suites.yaml"
+    scenarios = [{"scenario": entry.scenario, "time_limit_s": 2.0} for entry in load_suite("tiny").scenarios]
+    suites.write_text(json.dumps({"short": {"scenarios": scenarios}}))
+    out = tmp_path / "out"
+    options = "--predictors none --sensors perfect,full-view --drop-rates 0 --seeds 1 --workers 1 --rerun-episodes 1"
+    assert (
+        main(
+            [
+                "bench",
+                "closed-loop",
+                "--suite",
+                "short",
+                "--suites-file",
+                str(suites),
+                *options.split(),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    (recording,) = (out / "episodes").glob("*.rrd")
+    assert recording.stat().st_size > 10_000
+    summary = json.loads((out / "summary.json").read_text())
+    assert [track["sensor"] for track in summary["tracks"]] == ["perfect", "full-view"]
+    report = (out / "report.md").read_text()
+    assert "## Sensor `perfect`, planner `sampling`" in report and "## Sensor `full-view`" in report
+    assert "resume" not in capsys.readouterr().err
