@@ -142,3 +142,21 @@ def test_the_share_of_the_gap_closed_and_the_report_carry_intervals_and_no_verdi
     text = write_report(records, tmp_path, {"suite": "made-up"}, summary).read_text()
     assert "share of the gap closed" in text and "Seeds needed" in text
     assert "MET" not in text and "target" not in text.lower()
+
+
+def test_planner_ablations_are_compared_with_the_first_planner_on_the_same_episodes() -> None:
+    full = _records({"uptor": 0.2})
+    ablated = [dataclasses.replace(r, planner="sampling-no-memory") for r in _records({"uptor": 0.5})]
+    summary = summarise(full + ablated, reference="uptor")
+    (block,) = summary["planners"]
+    assert [(row["planner"], row["predictor"]) for row in block["rows"]] == [
+        ("sampling", "uptor"),
+        ("sampling-no-memory", "uptor"),
+    ]
+    (paired,) = block["paired"]
+    assert paired["name"] == "sampling-no-memory" and paired["reference"] == "sampling"
+    assert paired["collision_rate"].low > 0.0  # the ablation collides more, resolved
+    assert [(t["sensor"], t["planner"]) for t in summary["tracks"]] == [
+        ("full-view", "sampling"),
+        ("full-view", "sampling-no-memory"),
+    ]

@@ -123,7 +123,8 @@ def track_rows(records: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
 
 
 def _pair_key(record: EpisodeResult) -> tuple[Any, ...]:
-    return (record.scenario, record.seed, record.drop_rate, record.sensor, record.planner)
+    """The episode a record ran, whatever its predictor and planner (those are what comparisons vary)."""
+    return (record.scenario, record.seed, record.drop_rate, record.sensor)
 
 
 # what a comparison varies, and what must match besides the episode: predictors within a planner, and back
@@ -177,8 +178,12 @@ def gap_closed(records: Sequence[EpisodeResult], low: str = "none", high: str = 
         if name in (low, high):
             continue
         mine, lows = _paired(records, name, low)
-        found = {_pair_key(r): r for r in records if r.predictor == high}
-        triples = [(a, b, found[_pair_key(a)]) for a, b in zip(mine, lows, strict=True) if _pair_key(a) in found]
+        found = {(_pair_key(r), r.planner): r for r in records if r.predictor == high}
+        triples = [
+            (a, b, found[(_pair_key(a), a.planner)])
+            for a, b in zip(mine, lows, strict=True)
+            if (_pair_key(a), a.planner) in found
+        ]
         if not triples:
             continue
         values = np.array([[float(x.collision) for x in triple] for triple in triples]).T  # [3, n]: p, low, high
