@@ -154,7 +154,7 @@ def test_planner_ablations_are_compared_with_the_first_planner_on_the_same_episo
         ("sampling-no-memory", "uptor"),
     ]
     (paired,) = block["paired"]
-    assert paired["name"] == "sampling-no-memory" and paired["reference"] == "sampling"
+    assert (paired["name"], paired["reference"], paired["predictor"]) == ("sampling-no-memory", "sampling", "uptor")
     assert paired["collision_rate"].low > 0.0  # the ablation collides more, resolved
     assert [(t["sensor"], t["planner"]) for t in summary["tracks"]] == [
         ("full-view", "sampling"),

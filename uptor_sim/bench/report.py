@@ -273,7 +273,11 @@ def summarise(records: Sequence[EpisodeResult], reference: str = DEFAULT_REFEREN
                 for planner in planners
                 for predictor in _ordered([r.predictor for r in mine])
             ]
-            paired = paired_differences(mine, planners[0], by="planner")
+            paired = [
+                {**row, "predictor": predictor}
+                for predictor in _ordered([r.predictor for r in mine])
+                for row in paired_differences([r for r in mine if r.predictor == predictor], planners[0], by="planner")
+            ]
             summary["planners"].append({"sensor": sensor, "rows": [r for r in rows if r["episodes"]], "paired": paired})
     for sensor, planner in tracks(records):
         track = [r for r in records if (r.sensor, r.planner) == (sensor, planner)]
@@ -336,7 +340,8 @@ def format_paired(rows: Sequence[Mapping[str, Any]], what: str = "predictor") ->
     header = [what, "pairs", *(f"Δ {c.header}" for c in PAIRED), "collision difference"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     for row in rows:
-        cells = [f"{row['name']} - {row['reference']}", str(row["pairs"])]
+        within = f" ({row['predictor']})" if "predictor" in row else ""
+        cells = [f"{row['name']} - {row['reference']}{within}", str(row["pairs"])]
         cells += [_cell(row[c.key], c.fmt, signed=True) for c in PAIRED]
         lines.append("| " + " | ".join([*cells, _verdict(row["collision_rate"])]) + " |")
     return "\n".join(lines)
@@ -500,7 +505,7 @@ def _planner_section(block: Mapping[str, Any]) -> list[str]:
     ]
     if block["paired"]:
         lines += [
-            "Paired differences against the full planner (same predictor and episode):",
+            "Paired differences against the first planner, per predictor (same episodes):",
             "",
             format_paired(block["paired"], what="planner"),
             "",
