@@ -30,7 +30,7 @@ def test_a_frame_count_beyond_the_rows_fails_fast(tmp_path: Path, declared: int)
     path = tmp_path / "huge.bvh"
     path.write_text(f"{HEADER}Frames: {declared}\nFrame Time: 0.033333\n{rows}\n")
     tracemalloc.start()
-    with pytest.raises(DataFormatError, match=rf"huge\.bvh:12: Frames: declares {declared} frames, found"):
+    with pytest.raises(DataFormatError, match=rf"huge\.bvh:\d+: Frames: declares {declared} frames, found 5 "):
         parse_bvh(path)
     _, peak_bytes = tracemalloc.get_traced_memory()
     tracemalloc.stop()

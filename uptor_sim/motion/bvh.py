@@ -199,12 +199,9 @@ def _parse_values(path: Path, body: str, first_line: int, num_frames: int, num_c
     """The ``[T, C]`` channel values, with the line of any malformed row in the error."""
     if num_channels == 0:
         raise _fail(path, None, "the hierarchy declares no channels")
-    lines = body.count("\n") + 1  # checked before parsing: a huge Frames count must not size any allocation
-    if num_frames > lines:
-        raise _fail(path, first_line - 2, f"Frames: declares {num_frames} frames, found at most {lines} lines of "
-                                          "motion data (truncated file or wrong count)")  # fmt: skip
+    rows = min(num_frames, body.count("\n") + 1)  # a huge Frames count must not size an allocation: the lines do
     try:
-        values = np.loadtxt(io.StringIO(body), dtype=np.float64, ndmin=2, max_rows=num_frames + 1)
+        values = np.loadtxt(io.StringIO(body), dtype=np.float64, ndmin=2, max_rows=rows + 1)
     except ValueError as exc:
         raise _row_error(path, exc, first_line, num_channels) from None
     if values.shape[0] != num_frames:
@@ -283,15 +280,15 @@ def _local_translations(offsets: np.ndarray, columns: np.ndarray, values_t: np.n
 
 
 def forward_kinematics(
-    motion: BvhMotion, *, end_sites: bool = True, trig_dtype: type[np.floating] = np.float64
+    motion: BvhMotion, *, end_sites: bool = True, dtype: type[np.floating] = np.float64
 ) -> np.ndarray:
     """Global positions ``[T, N, 3]`` of every node in the file's units and axes (End Sites 0 without ``end_sites``).
 
     One batched step per tree depth, with time as the contiguous last axis: a node's rotation is its
     parent's right-multiplied by the elementary rotations of its channels in order (two-column updates).
     Only the rotations some wanted child depends on are computed (a leaf's rotation moves only its End Site).
-    ``trig_dtype=np.float32`` takes sines and cosines in single precision (SIMD, about 20x faster; errors near
-    1e-7 relative, below a float32 output's resolution); the composition is float64 either way.
+    ``dtype=np.float32`` computes in single precision: SIMD sines and cosines (about 20x faster) and half the
+    memory traffic, for float32 clips (errors near 1e-6 relative: micrometres on a body); float64 is exact.
     """
     nodes_ = motion.joints
     parents = np.asarray([n.parent for n in nodes_])
@@ -301,14 +298,14 @@ def forward_kinematics(
         depth[n] = depth[p] + 1 if p >= 0 else 0
     rotated = np.zeros(len(parents), dtype=bool)  # whose rotation a wanted child needs
     rotated[parents[(parents >= 0) & wanted]] = True
-    values_t = np.ascontiguousarray(motion.values.T)
+    values_t = np.ascontiguousarray(motion.values.T, dtype=dtype)
     columns, axes = _rotation_channels(motion)
     columns[~rotated] = -1
     columns[(columns >= 0) & ~values_t.any(axis=1)[np.maximum(columns, 0)]] = -1  # always 0 degrees: the identity
-    offsets = np.asarray([n.offset for n in nodes_], dtype=np.float64)
+    offsets = np.asarray([n.offset for n in nodes_], dtype=dtype)
     moves = _position_channels(motion)
     num_nodes, num_frames = len(nodes_), values_t.shape[1]
-    pos = np.zeros((num_nodes, 3, num_frames))
+    pos = np.zeros((num_nodes, 3, num_frames), dtype=dtype)
     in_level = np.zeros(num_nodes, dtype=np.int64)  # each node's index among the nodes of its depth
     for level in range(int(depth.max()) + 1):
         nodes = np.flatnonzero((depth == level) & wanted)
@@ -316,8 +313,9 @@ def forward_kinematics(
             break
         in_level[nodes] = np.arange(nodes.size)
         if level == 0:
-            level_rot = np.broadcast_to(np.eye(3)[None, :, :, None], (nodes.size, 3, 3, num_frames)).copy()
-            level_pos = _local_translations(offsets[nodes], moves[nodes], values_t) + np.zeros((1, 1, num_frames))
+            level_rot = np.broadcast_to(np.eye(3, dtype=dtype)[None, :, :, None], (nodes.size, 3, 3, num_frames)).copy()
+            translation = _local_translations(offsets[nodes], moves[nodes], values_t)
+            level_pos = np.broadcast_to(translation, (nodes.size, 3, num_frames)).copy()
         else:
             level_rot = level_rot[in_level[parents[nodes]]]  # the parents are the previous level's nodes
             translation = _local_translations(offsets[nodes], moves[nodes], values_t)
@@ -327,7 +325,7 @@ def forward_kinematics(
                 sel = np.flatnonzero((columns[nodes, slot] >= 0) & (axes[nodes, slot] == axis))
                 if not sel.size:
                     continue
-                angle = np.deg2rad(values_t[columns[nodes[sel], slot]].astype(trig_dtype))[:, None]  # [n, 1, T]
+                angle = np.deg2rad(values_t[columns[nodes[sel], slot]].astype(dtype))[:, None]  # [n, 1, T]
                 cos, sin = np.cos(angle), np.sin(angle)
                 if sel.size == nodes.size:
                     _rotate_columns(level_rot, axis, cos, sin)
@@ -434,7 +432,7 @@ def load_bvh(path: str | Path, *, units_m: float | None = None, drop_tpose: bool
     if drop_tpose if drop_tpose is not None else (kind is not None and kind.has_tpose and _is_tpose(values, motion)):
         values = values[1:]
     motion = BvhMotion(motion.path, motion.joints, values, motion.frame_time_s)
-    positions = forward_kinematics(motion, end_sites=False, trig_dtype=np.float32)  # joints come out float32
+    positions = forward_kinematics(motion, end_sites=False, dtype=np.float32)  # joints come out float32
     given_unit_m = units_m if units_m is not None else (kind.units_m if kind else None)
     unit = _check_scale(path, positions[:, joint_nodes], given_unit_m)
     keep = [n for n in joint_nodes if motion.joints[n].name not in (kind.drop_nodes if kind else ())]
