@@ -84,7 +84,7 @@ class EpisodeTask:
     def settings(self) -> dict[str, Any]:
         """What a stored record must match to stand for this task on resume: the task and its inputs' contents."""
         return {
-            "scenario": self.scenario,
+            "scenario": Path(self.scenario).name,  # by name and content, so a moved checkout resumes
             "scenario_sha256": _file_sha256(self.scenario),
             "predictor": self.predictor,
             "predictor_sha256": _file_sha256(_predictor_file(self.predictor)),
