@@ -54,12 +54,20 @@ _PUBLIC: dict[str, str] = {
     "KeypointSensor": "uptor_sim.sim.sensor",
     "HumanNavEnv": "uptor_sim.envs.nav",
     "RewardConfig": "uptor_sim.envs.nav",
+    "EgocentricObservation": "uptor_sim.envs.wrappers",
+    "ForecastObservation": "uptor_sim.envs.wrappers",
+    "EncoderConfig": "uptor_sim.control.features",
     # control and benchmark
     "clearance": "uptor_sim.geometry",
     "HumanAwareController": "uptor_sim.control.planner",
     "PlannerConfig": "uptor_sim.control.planner",
     "PLANNER_VARIANTS": "uptor_sim.control.planner",
     "planner_config": "uptor_sim.control.planner",
+    "Policy": "uptor_sim.control.policy",
+    "StraightToGoal": "uptor_sim.control.policy",
+    "load_policy": "uptor_sim.control.policy",
+    "make_policy": "uptor_sim.control.policy",
+    "train_planner": "uptor_sim.rl.train",
     "run_episode": "uptor_sim.bench.closed_loop",
     "prepare_episode": "uptor_sim.bench.closed_loop",
     "NullRecorder": "uptor_sim.bench.closed_loop",
@@ -104,13 +112,19 @@ def _choose_gl_backend() -> None:
 
 
 def _register_envs() -> None:
-    """Register ``uptor_sim/HumanNav-v0`` with Gymnasium (entry point imported lazily by gymnasium.make)."""
+    """Register ``uptor_sim/HumanNav-v0`` and its flat-observation views with Gymnasium (imported lazily by make)."""
     try:
         import gymnasium
     except ImportError:  # pragma: no cover - gymnasium is a declared dependency
         return
-    if "uptor_sim/HumanNav-v0" not in gymnasium.registry:
-        gymnasium.register(id="uptor_sim/HumanNav-v0", entry_point="uptor_sim.envs.nav:HumanNavEnv")
+    entry_points = {
+        "uptor_sim/HumanNav-v0": "uptor_sim.envs.nav:HumanNavEnv",
+        "uptor_sim/HumanNavFlat-v0": "uptor_sim.envs.wrappers:EgocentricObservation",
+        "uptor_sim/HumanNavForecast-v0": "uptor_sim.envs.wrappers:ForecastObservation",
+    }
+    for env_id, entry_point in entry_points.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
 
 
 _choose_gl_backend()

@@ -36,6 +36,7 @@ from uptor_sim.control.planner import (
     make_forecaster,
     planner_config,
 )
+from uptor_sim.control.policy import is_policy_spec, make_policy, planner_label
 from uptor_sim.errors import ScenarioError
 from uptor_sim.forecast.metrics import step_errors
 from uptor_sim.forecast.predictor import Predictor
@@ -367,10 +368,12 @@ class _Scores:
             contact=np.stack(self.contacts),
         )
 
-    def plan(self, controller: HumanAwareController) -> None:
-        self.compute_s.append(controller.last.compute_s)
-        self.predict_s.append(controller.last.predict_s)
-        self.infeasible += not controller.last.feasible
+    def plan(self, plan: PlanStep | None, act_s: float) -> None:
+        """One step's compute time (the controller's own, else the policy's whole act) and feasibility."""
+        self.compute_s.append(act_s if plan is None else plan.compute_s)
+        if plan is not None:
+            self.predict_s.append(plan.predict_s)
+            self.infeasible += not plan.feasible
 
 
 def _mean(chunks: Sequence[np.ndarray]) -> float:
@@ -419,17 +422,20 @@ def run_episode(
     ``sensor``, ``drop_rate``, ``jitter`` and ``time_limit_s`` prepare the scenario as
     :func:`prepare_episode` does; the env is reset with ``seed``. ``planner`` names the controller variant
     (:data:`~uptor_sim.control.planner.PLANNER_VARIANTS`, resolved by ``planner_config``; ``config``
-    replaces its settings). ``recorder`` receives the episode's scenario, every control step
-    (observation, info and the controller's decision) and the result; the default records nothing.
+    replaces its settings), or is another :class:`~uptor_sim.control.policy.Policy` of
+    :func:`~uptor_sim.control.policy.make_policy`: ``straight`` or a learned ``LABEL=DIR/policy.zip`` (one that
+    observes a forecast gets this episode's predictor; one that does not ignores it). ``recorder`` receives
+    the episode's scenario, every control step (observation, info and the controller's decision, None for
+    a learned policy) and the result; the default records nothing.
     """
     import time
 
     start = time.perf_counter()
     recorder = recorder or NullRecorder()
     episode = prepare_episode(scenario, seed, drop_rate, sensor=sensor, jitter=jitter, time_limit_s=time_limit_s)
-    config = config or planner_config(planner)
+    config = config or (PlannerConfig() if is_policy_spec(planner) else planner_config(planner))
     forecaster = predictor if hasattr(predictor, "forecast") else make_forecaster(predictor)
-    controller = HumanAwareController.from_scenario(episode, forecaster, config)
+    controller = make_policy(planner, episode, forecaster, config)
     env = make_env(episode, config.horizon_s)
     result = None
     try:
@@ -438,16 +444,20 @@ def run_episode(
         scores = _Scores(info, config.robot_radius_m)
         terminated = truncated = False
         while not (terminated or truncated):
+            act_start = time.perf_counter()
             action = controller.act(observation, info)
-            recorder.record(scores.steps, observation, info, controller.last)
-            scores.plan(controller)
-            scores.forecast_errors(controller, info)
+            plan = getattr(controller, "last", None)  # the sampling controller's decision; learned ones have none
+            recorder.record(scores.steps, observation, info, plan)
+            scores.plan(plan, time.perf_counter() - act_start)
+            if plan is not None:
+                scores.forecast_errors(controller, info)
             observation, _, terminated, truncated, info = env.step(action)
             scores.step(info)
         recorder.record(scores.steps, observation, info, None)
-        labels = _Labels(predictor_name or forecaster.name, planner, "scenario" if sensor is None else sensor)
+        sensor_label = "scenario" if sensor is None else sensor
+        labels = _Labels(predictor_name or forecaster.name, planner_label(planner), sensor_label)
         shortest_m = static_shortest_path_m(episode, config)
-        result = _result(episode, labels, seed, info, scores, controller.dt_s, shortest_m, start)
+        result = _result(episode, labels, seed, info, scores, episode.control_dt_s, shortest_m, start)
     finally:
         env.close()
         recorder.end(result)
