@@ -262,10 +262,10 @@ def _backend(args: argparse.Namespace) -> Any:
 
 def print_summary(summary: dict[str, Any]) -> None:
     """The pooled rows and the paired differences of every track, as markdown tables."""
-    from uptor_sim.bench.report import SAFETY, format_gap, format_paired, format_table
+    from uptor_sim.bench.report import POOLED, SAFETY, format_gap, format_paired, format_table
 
     for track in summary["tracks"]:
-        pooled = [row for row in track["rows"] if row["drop_rate"] == "all"] or track["rows"]
+        pooled = [row for row in track["rows"] if row["drop_rate"] == POOLED] or track["rows"]
         print(f"\nsensor {track['sensor']}, planner {track['planner']} (drop rates pooled):")
         print(format_table(pooled, ("predictor", "drop_rate"), SAFETY[:2] + SAFETY[4:5]))
         if track["paired"]:
