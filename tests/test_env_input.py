@@ -55,6 +55,7 @@ def test_good_actions_of_any_real_dtype_step(env: HumanNavEnv) -> None:
         ({"render_width": -5}, "render_width: expected a whole number >= 1, found -5"),
         ({"render_height": 0}, "render_height: expected a whole number >= 1, found 0"),
         ({"render_width": 64.5}, "render_width: expected a whole number >= 1, found 64.5"),
+        ({"render_width": 4000}, "at most 1280 x 960 .*, found 4000 x 480"),
         ({"max_people": 0}, "max_people: expected a whole number >= 1"),
         ({"history_len": True}, "history_len: expected a whole number >= 1, found True"),
         ({"people_capacity": 0}, "people_capacity: expected a whole number >= 1"),

@@ -47,6 +47,7 @@ RANDOM_PEOPLE_CAPACITY = 8  # info rows per person for random scenarios (the gen
 _TIME_EPS_S = 1e-9
 _REWARD_TERMS = ("progress", "collision", "wall_collision", "clearance", "time", "goal")
 SPLITS = ("train", "test")
+MAX_RENDER_SIZE = (1280, 960)  # the offscreen buffer build_scene gives the model
 
 
 def _check_count(name: str, value: object) -> None:
@@ -144,7 +145,7 @@ class HumanNavEnv(gym.Env):
       ``reward`` the :class:`RewardConfig` weights; ``info_future_s`` >= 0 (2.0);
       ``people_capacity`` rows of the per-person ``info`` arrays (default: the scenario's people, 8 for
       random ones); ``render_mode`` ``"rgb_array"`` or ``"human"``; ``render_width`` and ``render_height``
-      in pixels (640 x 480), >= 1; ``camera`` ``"track"`` or ``"top"``.
+      in pixels (640 x 480), from 1 to 1280 x 960; ``camera`` ``"track"`` or ``"top"``.
     A value of the wrong type or range raises :class:`~uptor_sim.errors.ConfigError` when the env is made.
 
     ## Version History
@@ -175,6 +176,11 @@ class HumanNavEnv(gym.Env):
             _check_count(name, value)
         if people_capacity is not None:
             _check_count("people_capacity", people_capacity)
+        if render_width > MAX_RENDER_SIZE[0] or render_height > MAX_RENDER_SIZE[1]:
+            raise ConfigError(
+                f"render_width x render_height: at most {MAX_RENDER_SIZE[0]} x {MAX_RENDER_SIZE[1]} (the scene's "
+                f"offscreen buffer), found {render_width} x {render_height}"
+            )
         if (
             isinstance(info_future_s, bool)
             or not isinstance(info_future_s, int | float)
