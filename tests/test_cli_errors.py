@@ -47,6 +47,12 @@ BAD_ARGUMENTS = {
     "bench data --repeat 0": ["bench", "data", "--repeat", "0"],
     "bench forecast --threads 0": ["bench", "forecast", "--threads", "0"],
     "bench forecast --seconds nan": ["bench", "forecast", "--seconds", "nan"],
+    "evaluate --seed -1": ["evaluate", "--seed", "-1"],
+    "train --seed -3": ["train", "--out", "runs/x", "--seed", "-3"],
+    "render --seed -1": ["render", SCENARIO, "--out", "x.png", "--seed", "-1"],
+    "bench env --seed -1": ["bench", "env", "--seed", "-1"],
+    "data info --units-m 0": ["data", "info", SCENARIO, "--units-m", "0"],
+    "data info --units-m nan": ["data", "info", SCENARIO, "--units-m", "nan"],
 }
 
 

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uptor_sim.cli.args import output_folder, positive_int
+from uptor_sim.cli.args import output_folder, positive_float, positive_int
 from uptor_sim.errors import DataNotFoundError, UptorSimError
 from uptor_sim.motion import sources
 from uptor_sim.motion.clip import MotionClip
@@ -33,7 +33,9 @@ def register(commands: Any, bench: Any) -> None:
 
     info = actions.add_parser("info", help="skeleton, frames, rate, distance, speed and pelvis height of a file")
     info.add_argument("file", type=Path)
-    info.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
+    info.add_argument(
+        "--units-m", type=positive_float, default=None, help="length unit of a BVH file in metres (override)"
+    )
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
     info.set_defaults(func=_info)
 
@@ -53,7 +55,9 @@ def register(commands: Any, bench: Any) -> None:
     export.add_argument(
         "--split", choices=("train", "test"), default=None, help="default: the clip's split by trial (DARKO has no val)"
     )
-    export.add_argument("--units-m", type=float, default=None, help="length unit of a BVH file in metres (override)")
+    export.add_argument(
+        "--units-m", type=positive_float, default=None, help="length unit of a BVH file in metres (override)"
+    )
     export.set_defaults(func=_export_darko)
 
     getter = actions.add_parser(

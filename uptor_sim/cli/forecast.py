@@ -10,6 +10,7 @@ from uptor_sim.cli.args import (
     file_with_suffix,
     fraction,
     non_negative_float,
+    non_negative_int,
     output_folder,
     positive_float,
     positive_int,
@@ -33,7 +34,7 @@ def register(commands: Any, bench: Any) -> None:
     train.add_argument("--batch-size", type=positive_int, default=64)
     train.add_argument("--lr", type=positive_float, default=1e-3)
     train.add_argument("--drop-max", type=fraction, default=0.5, help="largest fraction of observed frames dropped")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--time-budget-min", type=positive_float, default=None, help="stop (and save) after N minutes")
     train.add_argument("--no-transform", action="store_true", help="ablation: no motion transformation")
     train.add_argument("--no-graph", action="store_true", help="ablation: linear joint embedding, no graph network")
@@ -61,7 +62,7 @@ def register(commands: Any, bench: Any) -> None:
     evaluate.add_argument("--predictors", default="uptor,constant_velocity,zero_velocity", help=PREDICTOR_HELP)
     evaluate.add_argument("--drop-rate", type=fraction, default=0.0, help="fraction of observed frames dropped")
     evaluate.add_argument("--stride", type=positive_int, default=1, help="frames between test windows")
-    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--seed", type=non_negative_int, default=0)
     evaluate.add_argument("--no-robustness", action="store_true", help="skip the translation/rotation table")
     evaluate.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
     evaluate.add_argument("--out", type=output_folder, default=None, help="write metrics.json and predictions.npz here")

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from uptor_sim.cli.args import non_negative_float, output_folder, positive_int
+from uptor_sim.cli.args import non_negative_float, non_negative_int, output_folder, positive_int
 
 CONFIGS = ("paper", "compact")
 SHAPES = {"nav-2s": (10, 20), "cmu-paper": (5, 10)}  # protocol: (observed frames, predicted frames)
@@ -29,7 +29,7 @@ def register(commands: Any, bench: Any) -> None:
     parser.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--seconds", type=non_negative_float, default=2.0, help="seconds per case and model")
     parser.add_argument("--min-runs", type=positive_int, default=20, help="fewest timed runs per case (default 20)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.set_defaults(func=_bench)
 
 

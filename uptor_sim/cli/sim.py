@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from uptor_sim.cli.args import file_with_suffix, non_negative_float, output_folder, positive_int
+from uptor_sim.cli.args import file_with_suffix, non_negative_float, non_negative_int, output_folder, positive_int
 
 
 def register(commands: Any, bench: Any) -> None:
@@ -20,14 +20,16 @@ def register(commands: Any, bench: Any) -> None:
     )
     render.add_argument("--width", type=positive_int, default=960, help="image width in pixels")
     render.add_argument("--height", type=positive_int, default=720, help="image height in pixels")
-    render.add_argument("--seed", type=int, default=None, help="episode seed (default: the scenario's seed)")
+    render.add_argument(
+        "--seed", type=non_negative_int, default=None, help="episode seed (default: the scenario's seed)"
+    )
     render.add_argument("--detections", action="store_true", help="mark the sensor's latest keypoints in yellow")
     render.set_defaults(func=_render)
 
     env = bench.add_parser("env", help="HumanNav-v0 steps per second with 1, 5 and 10 people; mj_step share")
     env.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_env.json")
     env.add_argument("--steps", type=positive_int, default=2000, help="timed env steps per people count")
-    env.add_argument("--seed", type=int, default=0)
+    env.add_argument("--seed", type=non_negative_int, default=0)
     env.set_defaults(func=_bench_env)
 
 
