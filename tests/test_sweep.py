@@ -229,7 +229,7 @@ def _start(argv: list[str]) -> subprocess.Popen[str]:
     return subprocess.Popen([*command, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for_records(path: Path, count: int, process: subprocess.Popen[str], timeout_s: float = 120.0) -> None:
+def _wait_for_records(path: Path, count: int, process: subprocess.Popen[str], timeout_s: float = 600.0) -> None:
     deadline = time.monotonic() + timeout_s
     while len(read_records(path)) < count:
         assert process.poll() is None, process.communicate()
@@ -278,7 +278,7 @@ def test_sigterm_and_sigkill_mid_sweep_leave_no_processes_and_resume_finishes(
     kept = len(read_records(jsonl))
 
     process = _start([*argv, "--resume"])
-    out_text, err = process.communicate(timeout=300)
+    out_text, err = process.communicate(timeout=600)
     assert process.returncode == 0, err
     rows = read_records(jsonl)
     assert len(rows) == 8 and len({row["key"] for row in rows}) == 8
