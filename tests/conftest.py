@@ -27,3 +27,19 @@ def data_root() -> Path:
 def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
     """Keep the clip cache of every test inside the test's temporary folder tree."""
     monkeypatch.setenv("UPTOR_SIM_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+TRAIN_SWEEP = """\
+# two seeds of a few training steps on the CMU clips (tests/test_train_sweep.py, tests/test_ray_backend.py)
+base: {sources: [cmu], epochs: 1, batch_size: 8, max_steps_per_epoch: 2, warmup_steps: 1, stride: 4,
+       val_stride: 50, sensors: none, still_share: 0.0}
+grid: {seed: [0, 1]}
+"""
+
+
+@pytest.fixture
+def train_sweep_file(tmp_path: Path) -> Path:
+    """A training sweep file of two tiny runs (seeds 0 and 1)."""
+    path = tmp_path / "sweep.yaml"
+    path.write_text(TRAIN_SWEEP)
+    return path

@@ -13,7 +13,7 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -120,8 +120,14 @@ class RecordLog:
         self.path.unlink(missing_ok=True)
 
 
-def existing_records(log: RecordLog, tasks: Sequence[EpisodeTask], *, resume: bool) -> dict[str, EpisodeResult]:
-    """The records already in ``log`` that stand for ``tasks``, by key.
+def existing_records(
+    log: RecordLog,
+    tasks: Sequence[EpisodeTask],
+    *,
+    resume: bool,
+    parse: Callable[[dict[str, Any]], Any] = EpisodeResult.from_dict,
+) -> dict[str, Any]:
+    """The records already in ``log`` that stand for ``tasks``, by key (``parse`` reads one: an episode's).
 
     Without ``resume`` a log that holds records is refused, so that nothing finished is lost. On resume every
     stored record must be one of ``tasks`` with the same settings.
@@ -133,7 +139,7 @@ def existing_records(log: RecordLog, tasks: Sequence[EpisodeTask], *, resume: bo
             "or choose another --out"
         )
     wanted = {task.key: task for task in tasks}
-    done: dict[str, EpisodeResult] = {}
+    done: dict[str, Any] = {}
     for row in rows:
         task = wanted.get(row["key"])
         if task is None:
@@ -142,7 +148,7 @@ def existing_records(log: RecordLog, tasks: Sequence[EpisodeTask], *, resume: bo
                 "that sweep used, or choose another --out"
             )
         _check_settings(log.path, row["key"], row["settings"], task.settings())
-        done.setdefault(row["key"], EpisodeResult.from_dict(row["record"]))
+        done.setdefault(row["key"], parse(row["record"]))
     return done
 
 

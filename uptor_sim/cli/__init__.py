@@ -13,7 +13,7 @@ import sys
 
 from uptor_sim.errors import UptorSimError
 
-COMMAND_MODULES = ("data", "forecast", "forecast_bench", "sim", "closed_loop", "demo", "planner")
+COMMAND_MODULES = ("data", "forecast", "forecast_bench", "sim", "closed_loop", "demo", "planner", "sweep")
 """The command modules under ``uptor_sim.cli``, in the order their commands are listed in ``--help``."""
 
 EXIT_BAD_INPUT = 2
