@@ -28,4 +28,5 @@ def test_bench_env_writes_its_report(tmp_path: Path, capsys: pytest.CaptureFixtu
     report = json.loads((tmp_path / "bench_env.json").read_text())
     assert [r["people"] for r in report["results"]] == [1, 5, 10]
     assert all(r["steps"] == 5 and r["steps_per_s"] > 0 for r in report["results"])
+    assert report["random"]["steps"] == 5 and report["random"]["vector_steps_per_s"] > 0
     assert "steps/s" in capsys.readouterr().out

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BENCH_CLIPS", "BENCH_PEOPLE", "bench_one", "bench_scenario", "run_bench", "toward_goal"]
+__all__ = ["BENCH_CLIPS", "BENCH_PEOPLE", "bench_one", "bench_random", "bench_scenario", "run_bench", "toward_goal"]
 
 BENCH_PEOPLE = (1, 5, 10)
 BENCH_CLIPS = ("cmu:07_01", "cmu:07_02", "cmu:08_01", "cmu:08_02", "cmu:09_01", "cmu:07_03", "cmu:08_03")
@@ -87,6 +87,62 @@ def bench_one(num_people: int, steps: int, seed: int) -> dict[str, Any]:
     }
 
 
+def _noisy_toward_goal(obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+    return np.clip(toward_goal(obs) + rng.normal(0.0, 0.3, 2), -1.0, 1.0).astype(np.float32)
+
+
+def bench_random(steps: int, seed: int, workers: int = 2) -> dict[str, Any]:
+    """The default random scenario (a new one at every reset, as training sees it): the median reset, steps/s
+    with those resets in one process, and steps/s of ``workers`` worker processes (Gymnasium's async vector env).
+
+    Wall and process CPU time are both reported (CPU time is what the code costs on a shared machine), with
+    the 1-minute load average at the start.
+    """
+    import os
+
+    import gymnasium as gym
+
+    import uptor_sim  # noqa: F401
+
+    load = os.getloadavg()[0]
+    rng = np.random.default_rng(seed)
+    env = gym.make("uptor_sim/HumanNav-v0").unwrapped
+    obs, _ = env.reset(seed=seed)
+    reset_s, reset_cpu_s = [], []
+    start, start_cpu = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = env.step(_noisy_toward_goal(obs, rng))
+        if terminated or truncated:
+            begin, begin_cpu = time.perf_counter(), time.process_time()
+            obs, _ = env.reset()
+            reset_s.append(time.perf_counter() - begin)
+            reset_cpu_s.append(time.process_time() - begin_cpu)
+    wall_s, cpu_s = time.perf_counter() - start, time.process_time() - start_cpu
+    env.close()
+    vector = gym.make_vec("uptor_sim/HumanNav-v0", num_envs=workers, vectorization_mode="async")
+    obs, _ = vector.reset(seed=seed)
+    rounds = max(1, steps // workers)
+    start = time.perf_counter()
+    for _ in range(rounds):
+        actions = np.stack([_noisy_toward_goal({"goal": goal}, rng) for goal in obs["goal"]])
+        obs, *_ = vector.step(actions)
+    vector_steps_per_s = rounds * workers / (time.perf_counter() - start)
+    vector.close()
+    single = steps / wall_s
+    return {
+        "steps": steps,
+        "resets": len(reset_s),
+        "reset_ms_median": 1e3 * float(np.median(reset_s)) if reset_s else math.nan,
+        "reset_cpu_ms_median": 1e3 * float(np.median(reset_cpu_s)) if reset_cpu_s else math.nan,
+        "steps_per_s_with_resets": single,
+        "cpu_steps_per_s_with_resets": steps / cpu_s,
+        "workers": workers,
+        "vector_steps_per_s": vector_steps_per_s,
+        "vector_scaling": vector_steps_per_s / single,
+        "load_average_1min": load,
+    }
+
+
 def run_bench(steps: int, seed: int) -> dict[str, Any]:
     """The env benchmark as one JSON-ready report: a warm-up, then ``steps`` timed steps per people count."""
     bench_one(1, 50, seed)  # warm up: imports, clip loading, first compile
@@ -105,5 +161,6 @@ def run_bench(steps: int, seed: int) -> dict[str, Any]:
             "python": platform.python_version(),
         },
         "results": results,
+        "random": bench_random(steps, seed),
     }
     return report

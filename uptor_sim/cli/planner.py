@@ -38,6 +38,8 @@ def register(commands: Any, bench: Any) -> None:
     train.add_argument("--frames", type=positive_int, default=3, help="history frames per person")
     train.add_argument("--joints", type=_joints, default=None, help="comma-separated nav17 joints (default all)")
     train.add_argument("--rollout-steps", type=positive_int, default=1024, help="PPO: env steps per update")
+    train.add_argument("--epochs", type=positive_int, default=5, help="PPO: passes over each rollout")
+    train.add_argument("--learning-rate", type=positive_float, default=3e-4)
     train.add_argument("--eval-every", type=positive_int, default=10_000, help="env steps between evaluations")
     train.add_argument("--eval-episodes", type=positive_int, default=8, help="test-split scenarios per evaluation")
     train.add_argument("--checkpoint-every", type=positive_int, default=20_000, help="env steps between checkpoints")
@@ -61,10 +63,8 @@ def _train(args: argparse.Namespace) -> int:
     from uptor_sim.errors import ScenarioError
     from uptor_sim.rl.train import TrainConfig, train_planner
 
-    fields = ("algo", "timesteps", "envs", "forecast", "scenario_kind", "seed", "people", "frames", "joints")
-    fields += ("rollout_steps", "eval_every", "eval_episodes", "checkpoint_every", "max_minutes")
     try:
-        config = TrainConfig(**{name: getattr(args, name) for name in fields})
+        config = TrainConfig(**{name: getattr(args, name) for name in TrainConfig.model_fields})
         config.encoder()
     except ValidationError as exc:
         problems = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'joints'}: {e['msg']}" for e in exc.errors())

@@ -86,6 +86,13 @@ def _bench_env(args: argparse.Namespace) -> int:
             f"{row['people']:>6} {row['steps_per_s']:>9.0f} {row['cpu_steps_per_s']:>12.0f} {row['us_per_step']:>9.0f} "
             f"{row['mj_step_share']:>8.0%} {row['python_share']:>7.0%} {row['resets']:>6}"
         )
+    r = report["random"]
+    print(
+        f"random scenarios: reset {r['reset_ms_median']:.1f} ms median ({r['reset_cpu_ms_median']:.1f} ms CPU), "
+        f"{r['steps_per_s_with_resets']:.0f} steps/s with resets ({r['cpu_steps_per_s_with_resets']:.0f} CPU), "
+        f"{r['workers']} workers {r['vector_steps_per_s']:.0f} steps/s (x{r['vector_scaling']:.2f}); "
+        f"load average {r['load_average_1min']:.1f}"
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_env.json"
     path.write_text(json.dumps(report, indent=2) + "\n")

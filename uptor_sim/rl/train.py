@@ -56,6 +56,8 @@ class TrainConfig(BaseModel):
     frames: int = Field(3, ge=1, description="history frames per person in the observation")
     joints: tuple[str, ...] | None = Field(None, description="nav17 joints per frame; None for all 17")
     rollout_steps: int = Field(1024, ge=2, description="PPO: env steps over all envs per update")
+    epochs: int = Field(5, ge=1, description="PPO: passes over each rollout")
+    learning_rate: float = Field(3e-4, gt=0)
     eval_every: int = Field(10_000, ge=1, description="env steps between evaluations on the test split")
     eval_episodes: int = Field(8, ge=1, description="test-split random scenarios per evaluation")
     checkpoint_every: int = Field(20_000, ge=1, description="env steps between checkpoints")
@@ -134,13 +136,14 @@ def _new_model(config: TrainConfig, env: Any) -> Any:
     if config.algo == "ppo":
         steps = max(2, config.rollout_steps // config.envs)
         return cls(
-            "MlpPolicy", env, n_steps=steps, batch_size=min(256, steps * config.envs), n_epochs=5, learning_rate=3e-4,
-            gamma=0.99,
-            gae_lambda=0.95, ent_coef=0.005, policy_kwargs={"net_arch": [128, 128]}, **common,
+            "MlpPolicy", env, n_steps=steps, batch_size=min(256, steps * config.envs), n_epochs=config.epochs,
+            learning_rate=config.learning_rate, gamma=0.99, gae_lambda=0.95, ent_coef=0.005,
+            policy_kwargs={"net_arch": [128, 128]}, **common,
         )  # fmt: skip
     return cls(
         "MlpPolicy", env, buffer_size=min(config.timesteps, 200_000), learning_starts=min(1000, config.timesteps // 4),
-        batch_size=256, learning_rate=3e-4, gamma=0.99, policy_kwargs={"net_arch": [128, 128]}, **common,
+        batch_size=256, learning_rate=config.learning_rate, gamma=0.99, policy_kwargs={"net_arch": [128, 128]},
+        **common,
     )  # fmt: skip
 
 
