@@ -286,7 +286,7 @@ def test_cli_fetch_demo_gets_what_the_demo_reads(
     from uptor_sim.sim.scenario import load_scenario
 
     root = tmp_path / "data"
-    _local_index(root, {(s, t): "walk" for s in (1, 2, 3, 5, 6, 7, 8, 9) for t in range(1, 13)})
+    _local_index(root, {(s, t): "walk" for s in (1, 2, 3, 5, 6, 7, 8, 9, 10) for t in range(1, 13)})
     monkeypatch.setattr("uptor_sim.cli.data.DEFAULT_CMU_URL", mirror.url + "/cmu/{subject:03d}/{name}")
     monkeypatch.setattr("uptor_sim.cli.data.DEFAULT_BANDAI_URL", mirror.url + BANDAI_TEMPLATE)
     assert main(["data", "fetch", "demo", "--root", str(root), "--no-progress"]) == 0
@@ -299,6 +299,7 @@ def test_cli_fetch_demo_gets_what_the_demo_reads(
     assert test_stems <= present
     assert {e.subject for e in catalog("cmu", root=root) if e.split == "test"} >= {"02", "05", "08"}
     assert not (root / "cmu" / "bvh" / "01").exists()  # a subject the demo never reads
+    assert not (root / "cmu" / "bvh" / "10").exists()  # a test subject outside the project's CMU subjects
     mirror.requests.clear()
     assert main(["data", "fetch", "demo", "--root", str(root), "--no-progress"]) == 0
     assert mirror.requests == []  # the second run finds everything in place

@@ -14,6 +14,7 @@ from uptor_sim.errors import DataNotFoundError, UptorSimError
 from uptor_sim.motion import sources
 from uptor_sim.motion.clip import MotionClip
 from uptor_sim.motion.fetch import (
+    CMU_SUBJECTS,
     DEFAULT_BANDAI_URL,
     DEFAULT_CMU_INDEX_URL,
     DEFAULT_CMU_URL,
@@ -200,17 +201,22 @@ def _fetch(args: argparse.Namespace) -> int:
         base_url = args.base_url if args.source == "cmu" and args.base_url else DEFAULT_CMU_URL
         paths = fetch("cmu", subjects, root=root, base_url=base_url, index_url=args.index_url, progress=show)
         print(f"{len(paths)} CMU trials of subjects {','.join(map(str, subjects))} in {root / 'cmu' / 'bvh'}")
-        print(f"checksums in {root / 'cmu' / 'manifest.json'}")
+        _say_checksums(root / "cmu" / "manifest.json")
     if args.source in ("bandai", "demo"):
         stems = bandai_files() if bandai is None else bandai
         if args.split is not None:
             stems = [stem for stem in stems if sources.split_of(f"bandai:{stem}") == args.split]
         base_url = args.base_url if args.source == "bandai" and args.base_url else DEFAULT_BANDAI_URL
         paths = fetch_bandai(stems, root=root, base_url=base_url, progress=show)
-        print(f"{len(paths)} Bandai clips in {root / 'bandai'}; checksums in {root / 'bandai' / 'manifest.json'}")
+        print(f"{len(paths)} Bandai clips in {root / 'bandai'}")
+        _say_checksums(root / "bandai" / "manifest.json")
     if root != sources.configured_data_root():
         print(f"use them with: export {sources.DATA_ENV}={root}")
     return 0
+
+
+def _say_checksums(manifest: Path) -> None:
+    print(f"checksums in {manifest}" if manifest.is_file() else "all files were already there (none downloaded)")
 
 
 def _stems(text: str) -> list[str]:
@@ -218,13 +224,14 @@ def _stems(text: str) -> list[str]:
 
 
 def _demo_clips(root: Path, index_url: str) -> tuple[list[int], list[str]]:
-    """What ``uptor-sim demo`` reads: the test subjects and styles it evaluates on, and its scenarios' clips."""
+    """What ``uptor-sim demo`` reads: the test subjects (of the project's CMU subjects) and Bandai test styles
+    it evaluates on, and its scenarios' clips."""
     from uptor_sim.bench.closed_loop import load_suite
     from uptor_sim.sim.scenario import load_scenario
 
     clips = {person.clip for entry in load_suite("demo").scenarios for person in load_scenario(entry.scenario).people}
     rows = cmu_index_rows(root, index_url=index_url)
-    subjects = {s for s, t, _, _ in rows if sources.split_of(f"cmu:{s:02d}_{t:02d}") == "test"}
+    subjects = {s for s, t, _, _ in rows if s in CMU_SUBJECTS and sources.split_of(f"cmu:{s:02d}_{t:02d}") == "test"}
     subjects |= {int(c.removeprefix("cmu:").split("_")[0]) for c in clips if c.startswith("cmu:")}
     stems = {stem for stem in bandai_files() if sources.split_of(f"bandai:{stem}") == "test"}
     stems |= {c.removeprefix("bandai:") for c in clips if c.startswith("bandai:")}

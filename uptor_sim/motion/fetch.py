@@ -28,6 +28,7 @@ from uptor_sim.progress import progress as progress_bar
 
 __all__ = [
     "BANDAI_COMMIT",
+    "CMU_SUBJECTS",
     "DEFAULT_BANDAI_URL",
     "DEFAULT_CMU_INDEX_URL",
     "DEFAULT_CMU_URL",
@@ -46,6 +47,8 @@ DEFAULT_BANDAI_URL = (
     "https://raw.githubusercontent.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset/"
     f"{BANDAI_COMMIT}/dataset/Bandai-Namco-Research-Motiondataset-{{dataset}}/{{path}}"
 )
+# The CMU subjects the project's data holds (98 trials; docs/data.md): what the splits were fixed on.
+CMU_SUBJECTS = (1, 2, 3, 5, 6, 7, 8, 9)
 _INDEX_LINE = re.compile(r"^(\d+)_(\d+)\t(.*?)\s*$", re.MULTILINE)
 _CHUNK_BYTES = 1 << 16
 
