@@ -59,6 +59,7 @@ LOCOMOTION_SPEED_MPS = 0.3  # clips whose median root speed is below this are no
 CRUISE_FRACTION = 0.7  # a walk's steady stretch is where its smoothed root speed is at least this share of the median
 SPEED_SMOOTHING_S = 0.5  # window of the moving average of the root speed
 
+
 class PlacementLike(Protocol):
     """Anything with a start position in metres and a heading in radians (e.g. a scenario's ``Placement``)."""
 
@@ -102,8 +103,6 @@ def _load(path: str) -> MotionClip:
 def load_clip_ref(ref: str) -> MotionClip:
     """The clip a scenario refers to, loaded once per process (clips are immutable)."""
     return _load(str(resolve_clip(ref)))
-
-
 
 
 def _travel_heading(track: np.ndarray, root: int, facing: np.ndarray, frame: int, rate_hz: float, sign: int) -> float:
