@@ -40,6 +40,13 @@ def register(commands: Any, bench: Any) -> None:
     train.add_argument("--no-graph", action="store_true", help="ablation: linear joint embedding, no graph network")
     train.add_argument("--stride", type=positive_int, default=1, help="frames between training windows")
     train.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads")
+    train.add_argument(
+        "--nproc",
+        type=positive_int,
+        default=1,
+        help="data-parallel processes (DistributedDataParallel; --batch-size is the global batch; also under "
+        "torchrun, see docs/scaling.md)",
+    )
     train.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     train.add_argument("--resume", action="store_true", help="continue from --out/last.pt")
     train.add_argument("--max-steps-per-epoch", type=positive_int, default=None, help=argparse.SUPPRESS)
@@ -84,8 +91,10 @@ def register(commands: Any, bench: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from uptor_sim.bench.train_sweep import sensor_presets
+    from uptor_sim.forecast.distributed import launch_env, train_parallel
     from uptor_sim.forecast.protocols import get_protocol
-    from uptor_sim.forecast.train import TrainSettings, train
+    from uptor_sim.forecast.train import TrainSettings
 
     protocol = get_protocol(args.protocol)
     sources = tuple(s.strip() for s in args.data.split(",")) if args.data else protocol.sources
@@ -107,25 +116,19 @@ def _train(args: argparse.Namespace) -> int:
         threads=args.threads,
         device=args.device,
         scheme="subjects" if args.fold is None else f"fold{args.fold}",
-        sensors=_sensor_presets(args.sensors),
+        sensors=sensor_presets(args.sensors),
         sensor_share=args.sensor_share,
         still_share=args.still_share,
         spread_weight=args.spread_weight,
         augment_motion=not args.no_motion_augment,
     )
-    result = train(settings, args.out, resume=args.resume)
+    result = train_parallel(settings, args.out, nproc=args.nproc, resume=args.resume)
+    if (launch_env() or (0, 1))[0] != 0:
+        return 0  # under torchrun, rank 0 reports
     best = min(result.log, key=lambda r: r["val_score"]) if result.log else {}
     print(f"best: {result.best_path} (epoch {best.get('epoch')}, val score {best.get('val_score', float('nan')):.4f})")
     print(f"last: {result.last_path}" + ("  (stopped by the time budget)" if result.stopped_early else ""))
     return 0
-
-
-def _sensor_presets(spec: str) -> tuple[dict[str, Any], ...]:
-    """The numbers of the simulator's sensor presets named in ``spec`` (``all``, ``none`` or a comma list)."""
-    from uptor_sim.sim.sensor import SENSOR_PRESETS, SensorConfig
-
-    names = {"all": SENSOR_PRESETS, "none": ()}.get(spec, tuple(n.strip() for n in spec.split(",") if n.strip()))
-    return tuple({"preset": name, **SensorConfig.preset(name).model_dump()} for name in names)
 
 
 def _evaluate(args: argparse.Namespace) -> int:

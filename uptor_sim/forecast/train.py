@@ -36,6 +36,7 @@ from uptor_sim.forecast.dataset import (
     protocol_clips,
     split_validation,
 )
+from uptor_sim.forecast.distributed import DataParallel
 from uptor_sim.forecast.predictor import load_checkpoint, save_checkpoint
 from uptor_sim.forecast.protocols import get_protocol
 from uptor_sim.forecast.uptor import UPTor, UPTorConfig, l2_loss, scale_loss
@@ -249,7 +250,8 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     best_path, last_path, log_path = out / "best.pt", out / "last.pt", out / "log.jsonl"
     torch.set_num_threads(settings.threads)
-    device = _device(settings.device)
+    parallel = DataParallel.current()  # one process unless launched by train_parallel or torchrun
+    device = parallel.device(_device(settings.device))
     protocol = get_protocol(settings.protocol)
     train_set, val_set = _datasets(settings, train_clips, val_clips)
     config = settings.model_config()
@@ -272,6 +274,7 @@ def train(
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best_score, log = state["epoch"] + 1, state["best_score"], list(state["log"])
         step, spent_s = int(state["step"]), float(state["trained_s"])
+    net = parallel.wrap(model, settings.spread_weight)
     commit = git_commit()
     meta_base = {
         "settings": settings.to_dict(),
@@ -288,7 +291,7 @@ def train(
     started, stopped_early = time.monotonic() - spent_s, False
     for epoch in range(start_epoch, settings.epochs):
         model.train()
-        train_set.set_epoch(epoch)
+        parallel.set_epoch(train_set, epoch)
         sampler = BatchSampler(
             RandomSampler(train_set, generator=torch.Generator().manual_seed(settings.seed * 1000 + epoch)),
             settings.batch_size,
@@ -300,13 +303,13 @@ def train(
         for raw in loader:
             if steps >= steps_per_epoch:
                 break
-            batch = train_set.collate(raw, device)
+            batch = train_set.collate(parallel.shard(raw), device)  # this rank's share of the global batch
             i = batch.inputs
-            pred, scale = model.forward_with_scale(i.observed, i.valid, i.obs_times_s, i.future_times_s)
+            pred, scale = net(i.observed, i.valid, i.obs_times_s, i.future_times_s)
             loss = l2_loss(pred, batch.target, batch.target_valid)
             if scale is not None and settings.spread_weight > 0:
                 loss = loss + settings.spread_weight * scale_loss(scale, pred, batch.target)
-            lr = settings.lr * _schedule(step, total_steps, warmup, (time.monotonic() - started) / budget_s)
+            lr = settings.lr * _schedule(step, total_steps, warmup, parallel.elapsed_s(started) / budget_s)
             for group in optimiser.param_groups:
                 group["lr"] = lr
             optimiser.zero_grad(set_to_none=True)
@@ -316,22 +319,23 @@ def train(
             epoch_loss, steps, step = epoch_loss + loss.item(), steps + 1, step + 1
             bar.update(1)
             bar.set_postfix(loss=f"{epoch_loss / steps:.4f}")
-            if time.monotonic() - started > budget_s:
+            if parallel.elapsed_s(started) > budget_s:
                 stopped_early = True
                 break
         bar.close()
-        val, calibration = _validate(model, val_set, device, 256)
+        val, calibration = parallel.on_main(_validate, model, val_set, device, 256)
         record = {
             "epoch": epoch,
-            "train_loss": epoch_loss / max(steps, 1),
+            "train_loss": parallel.mean(epoch_loss / max(steps, 1)),
             "steps": steps,
             "lr": optimiser.param_groups[0]["lr"],
             "windows_per_s": steps * settings.batch_size / max(time.monotonic() - epoch_start, 1e-9),
             **{f"val_{k}": v for k, v in val.items()},
         }
         log.append(record)
-        with log_path.open("a") as handle:
-            handle.write(json.dumps(record) + "\n")
+        if parallel.is_main:
+            with log_path.open("a") as handle:
+                handle.write(json.dumps(record) + "\n")
         if progress:
             print(json.dumps(record))
         meta = {**meta_base, "epoch": epoch, "val": val, "trained_s": time.monotonic() - started}
@@ -340,7 +344,7 @@ def train(
         args = (model, config, protocol, train_set.skeleton)
         if val["score"] < best_score:
             best_score = val["score"]
-            save_checkpoint(best_path, *args, meta, motion_transform=settings.motion_transform)
+            parallel.on_main(save_checkpoint, best_path, *args, meta, motion_transform=settings.motion_transform)
         train_state = {
             "settings": settings.to_dict(),
             "optimiser": optimiser.state_dict(),
@@ -351,7 +355,9 @@ def train(
             "best_score": best_score,
             "log": log,
         }
-        save_checkpoint(last_path, *args, meta, motion_transform=settings.motion_transform, train_state=train_state)
+        parallel.on_main(
+            save_checkpoint, last_path, *args, meta, motion_transform=settings.motion_transform, train_state=train_state
+        )
         if stopped_early:
             break
     if not best_path.is_file():
