@@ -15,7 +15,7 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml constraints/cpu.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints/cpu.txt -e '.[test,dev,rl]'
+	$(BIN)/python -m pip install --quiet -c constraints/cpu.txt -e '.[test,dev,rl,ray]'
 	touch $(STAMP)
 
 # The first run downloads the clips the demo reads (CMU test subjects, Bandai test styles, the scenarios'

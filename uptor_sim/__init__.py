@@ -46,6 +46,7 @@ _PUBLIC: dict[str, str] = {
     "Forecast": "uptor_sim.forecast.predictor",
     "Predictor": "uptor_sim.forecast.predictor",
     "load_predictor": "uptor_sim.forecast.predictor",
+    "train_parallel": "uptor_sim.forecast.distributed",
     # simulation
     "Scenario": "uptor_sim.sim.scenario",
     "load_scenario": "uptor_sim.sim.scenario",
@@ -74,6 +75,8 @@ _PUBLIC: dict[str, str] = {
     "run_suite": "uptor_sim.bench.sweep",
     "run_sweep": "uptor_sim.bench.sweep",
     "EpisodeTask": "uptor_sim.bench.sweep",
+    "RayBackend": "uptor_sim.bench.ray_backend",
+    "run_train_sweep": "uptor_sim.bench.train_sweep",
     # visualisation
     "EpisodeRecorder": "uptor_sim.viz.rerun",
     "record_episode": "uptor_sim.viz.rerun",
