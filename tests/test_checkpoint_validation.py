@@ -64,7 +64,9 @@ def test_non_finite_weights_are_refused(good: Path, tmp_path: Path, bad: float) 
 
 def test_a_non_finite_forecast_is_refused(good: Path) -> None:
     predictor = UPTorPredictor(load_checkpoint(good))
-    predictor.model.forward = lambda observed, *rest: torch.full_like(observed[:, :1].expand(-1, 20, -1, -1), np.nan)
+    with torch.no_grad():  # weights gone bad after loading: only the forecast check can catch it
+        for parameter in predictor.model.parameters():
+            parameter.fill_(float("nan"))
     times = 5.0 + np.arange(10) / 10.0
     history = History(
         keypoints=np.random.default_rng(0).normal(size=(1, 10, 17, 3)).astype(np.float32),
