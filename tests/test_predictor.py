@@ -112,7 +112,7 @@ def test_interpolate_gaps_recovers_linear_motion() -> None:
     valid = np.array([[False, True, False, True, False]])
     filled = interpolate_gaps(values * valid[..., None], valid, times)
     np.testing.assert_allclose(filled[0, 1:4], values[0, 1:4], atol=1e-6)
-    np.testing.assert_allclose(filled[0, 0], values[0, 1])  # held before the first valid frame
+    np.testing.assert_allclose(filled[0, 0], values[0, 0], atol=1e-6)  # extrapolated before the first valid frame
     np.testing.assert_allclose(filled[0, 4], values[0, 4], atol=1e-6)  # extrapolated after the last
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from uptor_sim.cli import main
 from uptor_sim.forecast.dataset import load_phased
@@ -47,6 +48,8 @@ def test_training_writes_resumable_checkpoints(trained: tuple[Path, list[dict]])
     assert len((out / "log.jsonl").read_text().splitlines()) == 3
     best = load_checkpoint(out / "best.pt", expected_protocol="nav-2s", expected_skeleton="nav17")
     assert best.train_state is None and best.meta["train_clips"] == sorted(TRAIN_IDS)
+    payload = torch.load(out / "best.pt", map_location="cpu", weights_only=True)
+    assert payload["training"] == {"train_clips": sorted(TRAIN_IDS), "val_clips": sorted(VAL_IDS)}
     calibration = best.meta["spread_calibration"]  # factors on the spread head, fitted on validation windows
     assert set(calibration) == {"0.5", "0.9"} and len(calibration["0.9"]) == 20
     assert all(0 < a < b for a, b in zip(calibration["0.5"], calibration["0.9"], strict=True))

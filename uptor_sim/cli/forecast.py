@@ -82,9 +82,10 @@ def register(commands: Any, bench: Any) -> None:
     evaluate.add_argument("--rerun-windows", type=positive_int, default=8, help="windows, evenly spaced (default 8)")
     evaluate.add_argument(
         "--split",
-        choices=("subjects", "trials", "both"),
-        default="both",
-        help="test clips: new people (subjects), new trials of training people (trials), or both (default)",
+        choices=("subjects", "trials", "stand", "both", "all"),
+        default="all",
+        help="test windows: new people (subjects), new trials of training people (trials), standing people of the "
+        "subject split (stand), subjects and trials (both) or all three (default)",
     )
     evaluate.add_argument("--fold", type=int, choices=range(5), default=None, help="evaluate on fold K's test part")
     evaluate.set_defaults(func=_evaluate)

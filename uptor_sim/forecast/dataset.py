@@ -50,12 +50,14 @@ __all__ = [
     "TrainBatch",
     "Windows",
     "activity_group",
+    "ankle_joints",
     "check_train_clips",
     "drop_exact",
     "load_phased",
     "phase_clip",
     "protocol_clips",
     "split_validation",
+    "standing",
     "still_starts",
     "window_labels",
 ]
@@ -289,6 +291,17 @@ class Windows:
             skeleton=skeleton,
         )
 
+    def select(self, mask: np.ndarray) -> Windows:
+        """The windows where ``mask [W]`` is True."""
+        keep = np.asarray(mask, dtype=bool)
+        fields = ("observed", "observed_times", "future", "future_times", "clip_ids", "start_s", "activity")
+        return dataclasses.replace(self, **{f: getattr(self, f)[keep] for f in fields})
+
+    def standing(self) -> np.ndarray:
+        """``[W]`` bool: windows in which the person stands throughout (observed and future, :func:`standing`)."""
+        joints = np.concatenate([self.observed, self.future], axis=1)
+        return standing(joints, self.protocol.rate_hz, root=self.skeleton.root, ankles=ankle_joints(self.skeleton))
+
     def transformed(self, translation_m: np.ndarray, yaw_rad: np.ndarray) -> Windows:
         """Each window rotated about the world z axis by ``yaw_rad [W]`` then translated by ``translation_m [W, 3]``."""
         rot = yaw_matrix(yaw_rad).astype(np.float32)[:, None, None]  # [W, 1, 1, 3, 3]
@@ -406,22 +419,26 @@ def drop_exact(rng: np.random.Generator, windows: int, frames: int, rate: float)
     return order >= count
 
 
-def still_starts(clip: PhasedClip, length: int, rate_hz: float, *, root: int, ankles: tuple[int, int]) -> np.ndarray:
-    """Starts of the windows of a clip in which the person stands: the root travels under 0.3 m/s (and its path
+def standing(windows: np.ndarray, rate_hz: float, *, root: int, ankles: tuple[int, int]) -> np.ndarray:
+    """``[W]`` bool for ``windows [W, L, J, 3]``: the person stands: the root travels under 0.3 m/s (its path
     under 0.4 m/s), rises or sinks less than 0.1 m, stays at least 0.75 m above the ankles, feet level within 0.1 m."""
-    starts = clip.window_starts(length, 1)
-    if not starts.size:
-        return starts
-    window = clip.joints[0][starts[:, None] + np.arange(length)]  # [W, L, J, 3]
-    path = window[:, :, root]
-    duration_s = (length - 1) / rate_hz
+    path = windows[:, :, root]
+    duration_s = (windows.shape[1] - 1) / rate_hz
     speed = np.linalg.norm(path[:, -1, :2] - path[:, 0, :2], axis=1) / duration_s
     travelled = np.linalg.norm(np.diff(path[:, :, :2], axis=1), axis=2).sum(axis=1) / duration_s
     rise = np.ptp(path[:, :, 2], axis=1)
-    feet = window[:, :, list(ankles), 2]
+    feet = windows[:, :, list(ankles), 2]
     above = (path[:, :, 2] - feet.mean(axis=2)).min(axis=1)
     level = np.abs(feet[..., 0] - feet[..., 1]).max(axis=1)
-    return starts[(speed < 0.3) & (travelled < 0.4) & (rise < 0.1) & (above > 0.75) & (level < 0.1)]
+    return (speed < 0.3) & (travelled < 0.4) & (rise < 0.1) & (above > 0.75) & (level < 0.1)
+
+
+def still_starts(clip: PhasedClip, length: int, rate_hz: float, *, root: int, ankles: tuple[int, int]) -> np.ndarray:
+    """Starts of the windows of ``length`` frames of a clip (phase 0) in which the person stands (:func:`standing`)."""
+    starts = clip.window_starts(length, 1)
+    if not starts.size:
+        return starts
+    return starts[standing(clip.joints[0][starts[:, None] + np.arange(length)], rate_hz, root=root, ankles=ankles)]
 
 
 # --- the torch dataset -------------------------------------------------------------------------------
@@ -442,9 +459,9 @@ class ForecastDataset(Dataset):
     ``dataset[indices]`` returns one augmented batch (vectorised over it); use it with
     ``DataLoader(dataset, sampler=BatchSampler(...), batch_size=None, collate_fn=dataset.collate)``.
     Randomness comes from a ``numpy.random.Generator`` seeded by ``(seed, epoch)`` (:meth:`set_epoch`).
-    ``still_clips`` contribute only their standing windows (:func:`still_starts`); standing windows of
-    every clip are repeated until they make up ``still_share`` of the index (people who stand are rare in
-    locomotion data, common in front of a robot).
+    ``still_clips`` contribute only their standing windows (:func:`still_starts`); the standing windows of
+    every clip are repeated, or subsampled, so that they make up ``still_share`` of the index (people who
+    stand are rare in locomotion data, common in front of a robot).
     """
 
     def __init__(
@@ -467,22 +484,21 @@ class ForecastDataset(Dataset):
         self.augmentation, self.drops, self.sensor = augmentation, drops, sensor
         self.seed, self.motion_transform = seed, motion_transform
         length = self.protocol.window_frames
-        ankles = _ankles(self.skeleton)
+        ankles = ankle_joints(self.skeleton)
         rate = self.protocol.rate_hz
-        moving = [c.window_starts(length, stride) for c in clips]
-        standing = [still_starts(c, length, rate, root=self.skeleton.root, ankles=ankles) for c in self.clips]
-        starts = moving + standing[len(clips) :]
-        index = np.concatenate(
-            [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(starts)] + [np.zeros((0, 2), np.int64)]
-        ).astype(np.int64)
-        still = np.concatenate(
-            [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(standing)] + [np.zeros((0, 2), np.int64)]
-        ).astype(np.int64)
+        moving = _rows([c.window_starts(length, stride) for c in clips])
+        still = _rows([still_starts(c, length, rate, root=self.skeleton.root, ankles=ankles) for c in self.clips])
         self.still_windows = len(still)
+        key = lambda rows: rows[:, 0] * (1 << 32) + rows[:, 1]  # noqa: E731
+        walking = moving[~np.isin(key(moving), key(still))]
+        index = np.concatenate([walking, still])
         if 0.0 < still_share < 1.0 and len(still):
-            wanted = still_share * (len(index) - len(still)) / (1.0 - still_share)  # standing windows to reach it
-            copies = max(1, round(wanted / len(still))) - 1  # every standing window is in the index once already
-            index = np.concatenate([index, np.tile(still, (copies, 1))])
+            wanted = max(1, round(still_share * len(walking) / (1.0 - still_share)))  # standing windows for the share
+            if wanted >= len(still):
+                picked = np.tile(still, (round(wanted / len(still)), 1))
+            else:
+                picked = still[np.sort(np.random.default_rng(seed).permutation(len(still))[:wanted])]
+            index = np.concatenate([walking, picked])
         self.index = index
         if not len(self.index):
             raise UptorSimError(f"protocol {self.protocol.name!r}: no windows of {length} frames in the given clips")
@@ -674,6 +690,13 @@ class ForecastDataset(Dataset):
         return TrainBatch(inputs, target, torch.ones(target.shape[:2], dtype=torch.bool, device=device))
 
 
+def _rows(starts: Sequence[np.ndarray]) -> np.ndarray:
+    """``[N, 2]`` (clip index, start frame) rows of per-clip window starts."""
+    return np.concatenate(
+        [np.stack([np.full(s.size, i), s], 1) for i, s in enumerate(starts)] + [np.zeros((0, 2), np.int64)]
+    ).astype(np.int64)
+
+
 _SENSOR_FIELDS = (
     "rate_hz", "timestamp_jitter_s", "range_m", "noise_sigma_m", "noise_sigma_per_m", "drop_rate",
     "mean_burst_frames", "joint_dropout", "min_visible_joints",
@@ -681,7 +704,7 @@ _SENSOR_FIELDS = (
 _SCALED_FIELDS = ("timestamp_jitter_s", "noise_sigma_m", "noise_sigma_per_m", "drop_rate", "joint_dropout")
 
 
-def _ankles(skeleton: Skeleton) -> tuple[int, int]:
+def ankle_joints(skeleton: Skeleton) -> tuple[int, int]:
     """The two ankle (or foot) joints of a skeleton, for the standing test."""
     names = [n.lower() for n in skeleton.names]
     found = [i for i, n in enumerate(names) if "ankle" in n] or [i for i, n in enumerate(names) if "foot" in n]

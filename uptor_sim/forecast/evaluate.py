@@ -45,7 +45,9 @@ __all__ = [
 ]
 
 ACTIVITIES = ("walk", "run", "turn", "stand")
-EVAL_SPLITS = ("subjects", "trials")
+EVAL_SPLITS = ("subjects", "trials", "stand")
+SPLIT_CHOICES = {"subjects": ("subjects",), "trials": ("trials",), "stand": ("stand",), "both": ("subjects", "trials"),
+                 "all": EVAL_SPLITS}  # fmt: skip
 # The UPTor paper's CMU numbers at 1 s (its own split and 31-joint skeleton; shown beside ours, never as a target).
 PAPER_CMU = {"ade_po_vec": 0.45, "fde_po_vec": 0.71, "ade_tr": 0.07, "fde_tr": 0.14}
 # Ratios printed: (metric, reference predictor).
@@ -351,15 +353,21 @@ def _write_predictions(path: Path, run: _Run) -> None:
 
 
 def evaluation_clips(protocol: Protocol, split: str, fold: int | None = None) -> list[PhasedClip]:
-    """Test clips of a split: ``subjects`` (the subject split's test part, or fold ``fold``'s) or ``trials`` (the
-    trial split's test clips of people the subject split trains on: new trials of people seen in training)."""
+    """Test clips of a split: ``subjects`` (the subject split's test part, or fold ``fold``'s), ``trials`` (the
+    trial split's test clips of people the subject split trains on: new trials of people seen in training) or
+    ``stand`` (every test clip of the subject split, locomotion or not, of which only standing windows count)."""
     scheme = "subjects" if fold is None else f"fold{fold}"
     if split == "subjects":
         return protocol_clips(protocol, "test", scheme=scheme, progress=True)
+    if split == "stand":
+        return [
+            *protocol_clips(protocol, "test", scheme=scheme, progress=True),
+            *protocol_clips(protocol, "test", scheme=scheme, locomotion=False, progress=True),
+        ]
     if split == "trials":
         clips = protocol_clips(protocol, "test", scheme="trials", progress=True)
         return [c for c in clips if split_of(c.clip_id, scheme) == "train"]
-    raise UptorSimError(f"--split: unknown split {split!r}; expected subjects, trials or both")
+    raise UptorSimError(f"--split: unknown split {split!r}; expected one of {', '.join(SPLIT_CHOICES)}")
 
 
 def _trained_clips(models: Mapping[str, Predictor]) -> set[str]:
@@ -381,9 +389,14 @@ def _evaluate_split(
     stride: int,
     seed: int,
     robustness: bool,
+    standing_only: bool = False,
 ) -> tuple[dict[str, Any], list[str], _Run]:
-    """Scores, report blocks and the main run of one set of test clips."""
+    """Scores, report blocks and the main run of one set of test clips (only its standing windows if asked)."""
     windows = Windows.from_clips(phased, protocol, stride=stride)
+    if standing_only:
+        windows = windows.select(windows.standing())
+        if not len(windows):
+            raise UptorSimError(f"protocol {protocol.name!r}: no standing windows in the {len(phased)} test clips")
     rng = np.random.default_rng(seed)
     all_kept = np.ones((len(windows), protocol.observed), dtype=bool)
     clean = _score(windows, all_kept, models)
@@ -430,11 +443,12 @@ def run_evaluation(
     robustness: bool = True,
     threads: int = 1,
     out_dir: str | Path | None = None,
-    split: str = "both",
+    split: str = "all",
     fold: int | None = None,
 ) -> str:
-    """``uptor-sim evaluate``: score the predictors on the subject split, the trial split or both (or on given
-    files), write ``metrics.json`` and ``predictions.npz``, return the report.
+    """``uptor-sim evaluate``: score the predictors on the subject split, the trial split and the standing windows
+    of the subject split's test clips (``split``: one of ``SPLIT_CHOICES``), or on given files; write
+    ``metrics.json`` and ``predictions.npz``, return the report.
 
     Clips any learned predictor trained on are left out (and counted), so no number reads training data.
     The first split evaluated fills the top level of ``metrics.json`` and ``predictions.npz``; every split is
@@ -450,8 +464,9 @@ def run_evaluation(
     if clips:
         sets = {"files": load_phased(clips, protocol)}
     else:
-        names = EVAL_SPLITS if split == "both" else (split,)
-        sets = {name: evaluation_clips(protocol, name, fold) for name in names}
+        if split not in SPLIT_CHOICES:
+            raise UptorSimError(f"--split: unknown split {split!r}; expected one of {', '.join(SPLIT_CHOICES)}")
+        sets = {name: evaluation_clips(protocol, name, fold) for name in SPLIT_CHOICES[split]}
     reports: dict[str, dict[str, Any]] = {}
     blocks: list[str] = []
     first_run: _Run | None = None
@@ -465,6 +480,7 @@ def run_evaluation(
             stride=stride,
             seed=seed,
             robustness=robustness and not reports,
+            standing_only=name == "stand",
         )
         report["excluded_trained_clips"] = len(phased) - len(unseen)
         reports[name] = report

@@ -283,19 +283,23 @@ def model_inputs(
 
 
 def interpolate_gaps(values: np.ndarray, valid: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """Fill invalid frames of ``values [N, T, ...]`` (``valid [N, T]``) linearly in time between valid ones; after
-    the last valid frame, extrapolate the motion of the last two valid frames (hold with only one); before the
-    first, hold it. So a lost newest frame continues the person's motion instead of freezing it."""
+    """Fill invalid frames of ``values [N, T, ...]`` (``valid [N, T]``) linearly in time between valid ones, and
+    beyond the first and the last valid frame extrapolate the motion of the two valid frames at that end (hold
+    with only one), so a lost newest (or oldest) frame continues the person's motion instead of freezing it."""
     n, t = valid.shape
     frames = np.broadcast_to(np.arange(t), (n, t))
     prev = np.maximum.accumulate(np.where(valid, frames, -1), axis=1)
     nxt = np.minimum.accumulate(np.where(valid, frames, t)[:, ::-1], axis=1)[:, ::-1]
+    two = (valid.sum(axis=1) >= 2)[:, None]
     before_last, _ = last_valid(valid, 1)
-    tail = (nxt >= t) & (prev >= 0) & (valid.sum(axis=1) >= 2)[:, None]  # past the last valid frame, two seen
+    after_first = t - 1 - last_valid(valid[:, ::-1], 1)[0]
+    tail = (nxt >= t) & (prev >= 0) & two  # past the last valid frame
+    head = (prev < 0) & (nxt < t) & two  # before the first valid frame
     prev_ok, next_ok = prev >= 0, nxt < t
     prev = np.where(prev_ok, prev, np.where(next_ok, nxt, 0))
     nxt = np.where(next_ok, nxt, prev)
     prev = np.where(tail, before_last[:, None], prev)  # the segment (before last, last) carried past its end
+    nxt = np.where(head, after_first[:, None], nxt)  # the segment (first, after first) carried before its start
     t_prev = np.take_along_axis(times_s, prev, axis=1)
     t_next = np.take_along_axis(times_s, nxt, axis=1)
     weight = np.where(nxt > prev, (times_s - t_prev) / np.where(nxt > prev, t_next - t_prev, 1.0), 0.0)
@@ -344,7 +348,8 @@ def save_checkpoint(
     train_state: dict[str, Any] | None = None,
     half: bool = False,
 ) -> Path:
-    """Write a checkpoint (format version, config, skeleton, protocol, weights, training meta) atomically.
+    """Write a checkpoint (format version, config, skeleton, protocol, weights, training meta) atomically;
+    ``training["train_clips"]`` / ``["val_clips"]`` repeat the meta's sorted clip ids at the top level.
 
     ``half`` stores floating-point weights as float16 (half the file size; loading restores float32).
     """
@@ -365,6 +370,9 @@ def save_checkpoint(
         "state_dict": {k: _stored(v, half) for k, v in model.state_dict().items()},
         "meta": dict(meta or {}),
     }
+    training = {k: sorted(payload["meta"][k]) for k in ("train_clips", "val_clips") if k in payload["meta"]}
+    if training:
+        payload["training"] = training  # the clips it learned from, readable without building the model
     if train_state is not None:
         payload["train_state"] = train_state
     tmp = path.with_name(path.name + ".tmp")
