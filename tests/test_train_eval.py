@@ -89,6 +89,7 @@ def test_evaluate_command_on_real_files(
         coverage = metrics["results"]["clean"][name]["coverage"]
         assert len(coverage["0.9"]) == 20 and all(0.0 <= c <= 1.0 for c in coverage["0.5"] + coverage["0.9"])
     assert metrics["ratios"]["uptor"]["ade_tr/constant_velocity@2.0s"] > 0
+    assert set(metrics["results"]["clean"]["uptor"]["by_source"]) == {"cmu"}  # errors per data source too
     assert list(saved["joint_names"][:2]) == ["pelvis", "r_hip"] and saved["window_clip"].shape == (windows,)
     # The motion transformation makes UPTor's errors the same for moved inputs (Table 3 rows agree).
     rob = metrics["robustness"]

@@ -42,6 +42,7 @@ __all__ = [
     "forecast_windows",
     "rigid_motion_robustness",
     "run_evaluation",
+    "window_sources",
 ]
 
 ACTIVITIES = ("walk", "run", "turn", "stand")
@@ -134,6 +135,14 @@ def _horizons(protocol: Protocol) -> dict[str, int]:
     return steps
 
 
+def window_sources(clip_ids: np.ndarray) -> np.ndarray:
+    """``[W]`` data source of each window: ``cmu``, ``bandai:dataset-<n>`` or the clip id's prefix."""
+    ids = np.asarray(clip_ids, dtype=str)
+    prefix = np.char.partition(ids, ":")[:, 0]
+    dataset = np.char.partition(np.char.partition(ids, ":")[:, 2], "_")[:, 0]
+    return np.where(prefix == "bandai", np.char.add("bandai:", dataset), prefix)
+
+
 def evaluate_windows(windows: Windows, forecasts: Mapping[str, WindowForecasts]) -> dict[str, Any]:
     """Every metric per predictor, overall and per activity, at each reported horizon, plus per-step curves and
     the coverage of the 50 % and 90 % regions per step."""
@@ -151,8 +160,14 @@ def evaluate_windows(windows: Windows, forecasts: Mapping[str, WindowForecasts])
                 continue
             by_group[group] = {h: {m: float(v[m][mask].mean()) for m in METRIC_NAMES} for h, v in per_window.items()}
         radii = {"0.5": forecast.radius50, "0.9": forecast.radius90}
+        sources = window_sources(windows.clip_ids)
+        by_source = {
+            source: {h: {m: float(v[m][sources == source].mean()) for m in METRIC_NAMES} for h, v in per_window.items()}
+            for source in np.unique(sources)
+        }
         out[name] = {
             "by_activity": by_group,
+            "by_source": by_source,
             "per_step": {e: errors[e].mean(axis=0).tolist() for e in STEP_ERRORS},
             "coverage": {q: coverage(forecast.keypoints, radii[q], windows.future).tolist() for q in LEVELS},
         }
@@ -266,6 +281,27 @@ def _ratios(scores: dict[str, Any], protocol: Protocol) -> tuple[dict[str, Any],
             + _table(["metric", "uptor (this)", "paper"], paper_rows)
         )
     return out, "\n\n".join(blocks)
+
+
+def _source_table(title: str, scores: dict[str, Any], windows: Windows) -> str:
+    """Ratios to the baselines per data source (the pooled tables weigh sources by their windows)."""
+    sources, counts = np.unique(window_sources(windows.clip_ids), return_counts=True)
+    if "constant_velocity" not in scores or "zero_velocity" not in scores:
+        return ""
+    rows = []
+    for source, count in zip(sources, counts, strict=True):
+        for name, s in scores.items():
+            if name in ("constant_velocity", "zero_velocity"):
+                continue
+            for h, m in s["by_source"][source].items():
+                cv = scores["constant_velocity"]["by_source"][source][h]
+                zv = scores["zero_velocity"]["by_source"][source][h]
+                rows.append([source, int(count), name, h, m["ade_tr"], cv["ade_tr"], m["ade_tr"] / cv["ade_tr"],
+                             m["mpjpe_pose"], zv["mpjpe_pose"], m["mpjpe_pose"] / zv["mpjpe_pose"]])  # fmt: skip
+    headers = ["source", "windows", "predictor", "horizon", "ade_tr", "cv", "ratio", "mpjpe_pose", "zv", "ratio"]
+    return f"{title}: per data source, ratios to constant velocity (ade_tr) and zero velocity (mpjpe_pose)\n" + _table(
+        headers, rows
+    )
 
 
 def _degradation(clean: dict[str, Any], dropped: dict[str, Any], rate: float) -> tuple[dict[str, Any], str]:
@@ -421,6 +457,9 @@ def _evaluate_split(
     ]
     if ratios_text:
         blocks.append(ratios_text)
+    source_text = _source_table("clean", clean.scores, windows)
+    if source_text and len(np.unique(window_sources(windows.clip_ids))) > 1:
+        blocks.append(source_text)
     if drop_rate:
         blocks.extend([*_metric_tables(condition, main.scores), _coverage_table(condition, main.scores, protocol)])
         report["drop_degradation"], text = _degradation(clean.scores, main.scores, drop_rate)
