@@ -117,3 +117,17 @@ def test_evaluate_leaves_out_clips_the_checkpoint_trained_on(
     assert "1 clips left out (trained on)" in capsys.readouterr().out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["clips"] == ["cmu:05_01"] and metrics["excluded_trained_clips"] == 1
+
+
+def test_evaluation_clips_of_the_splits_and_folds(data_root: Path) -> None:
+    from uptor_sim.forecast.evaluate import evaluation_clips
+    from uptor_sim.forecast.protocols import get_protocol
+    from uptor_sim.motion.sources import split_of
+
+    protocol = get_protocol("cmu-paper")
+    people = {c.clip_id[4:6] for c in evaluation_clips(protocol, "subjects")}
+    assert people == {"02", "05", "08"}
+    assert {c.clip_id[4:6] for c in evaluation_clips(protocol, "subjects", fold=2)} == {"07"}
+    trials = evaluation_clips(protocol, "trials")
+    assert trials and all(split_of(c.clip_id, "trials") == "test" == c.split for c in trials)
+    assert {split_of(c.clip_id) for c in trials} == {"train"}  # new trials of people seen in training
