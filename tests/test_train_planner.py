@@ -1,8 +1,8 @@
 """train-planner end to end: a tiny PPO run in two processes writes its policy, card, logs and curve, resumes,
 and is scored by the closed-loop benchmark beside the built-in planners.
 
-The test trains 256 steps; ``docs/planners.md`` has the 4096-step command of the issue (about a minute on a
-quiet 2-core machine, several under load).
+The test trains 256 steps; ``docs/planners.md`` has the 4096-step command of the issue and its timings (17 s of
+training on the 2-core machine at a load of 2.5, over 3 minutes under a load of 10).
 """
 
 from __future__ import annotations
