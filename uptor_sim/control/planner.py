@@ -4,22 +4,27 @@ Every control step the controller
 
 1. turns the observation into a :class:`~uptor_sim.forecast.predictor.History` of the tracked people
    (world frame; timestamps from the frames' ages; joints missing from a detected frame filled from the
-   nearest frames' offsets to the pelvis) and asks its forecaster for their bodies over the horizon,
-   resampled onto the plan's time grid ``now + k * dt`` (a person out of sight keeps their last forecast
-   for ``track_memory_s``);
+   nearest frames' offsets to the pelvis, or the sensor's per-joint validity as it is) and asks its
+   forecaster for their bodies and spread over the horizon, resampled onto the plan's time grid
+   ``now + k * dt``; people seen standing are held still, people out of sight come from the track
+   memory (:mod:`uptor_sim.control.tracks`) with a radius that grows while unseen, and the visibility
+   map (:mod:`uptor_sim.control.visibility`) records what the sensor sees;
 2. rolls out a grid of target commands (v, omega) through the robot's own command limiter (the unicycle
    model with the scenario's speed and acceleration limits), vectorised over candidates and time;
-3. measures each rollout's clearance to every bone capsule of every forecast person at every step,
-   vectorised over candidates x time x people x bones (people far from a rollout are bounded cheaply and
-   skipped);
-4. rejects candidates that come within ``hard_margin_m`` of a forecast body (or touch a wall), scores the
-   rest by progress along a cost-to-go field around the static obstacles, heading, clearance, personal
-   space, static obstacles and smoothness, and sends the cheapest; if none is feasible, the least
-   violating one (which may be to stop or back off).
+3. measures each rollout's clearance to every bone capsule (grown by its spread) of every forecast
+   person at every step, vectorised over candidates x time x people x bones (people far from a rollout
+   are bounded cheaply and skipped);
+4. rejects candidates that come within ``hard_margin_m`` of a forecast body (or touch a wall) and those
+   too fast to stop before space hidden from the sensor, scores the rest by progress along a cost-to-go
+   field around the static obstacles, heading, clearance, personal space, static obstacles and
+   smoothness, and sends the cheapest; if none is feasible, the least violating one (which may be to
+   stop or back off).
 
 Forecasters: ``none`` (people frozen where last seen), ``constant_velocity``, ``uptor`` (the shipped
-checkpoint), ``oracle`` (the true future of every tracked person, from the environment's ``info``), a
-checkpoint path, or any object with ``predict(history, horizon_s)``. ``docs/control.md`` has the details.
+checkpoint), ``oracle`` (the true future of the people the observation holds, from the environment's
+``info``), ``oracle_privileged`` (the true future of everyone ever tracked), a checkpoint path, or any
+object with ``predict(history, horizon_s)``. :data:`PLANNER_VARIANTS` names the controller's ablations.
+``docs/control.md`` has the details.
 """
 
 from __future__ import annotations
@@ -94,7 +99,7 @@ class PlannerConfig(BaseModel):
     static_hard_margin_m: float = Field(0.02, ge=0, description="distance to walls that rejects a rollout")
     influence_m: float = Field(1.5, gt=0, description="people farther than this from a rollout add no cost")
     forecast_inflation_mps: float = Field(
-        0.15, ge=0, description="forecast bodies grow by this much per second ahead (forecast uncertainty)"
+        0.15, ge=0, description="without a forecast spread: bodies grow by this much per second ahead"
     )
     clearance_scale_m: float = Field(0.4, gt=0, description="length scale of the exponential clearance cost")
     time_decay_s: float = Field(1.5, gt=0, description="costs at time t weigh exp(-t / time_decay_s)")
