@@ -30,8 +30,9 @@ def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytes
 
 
 TRAIN_SWEEP = """\
-# two seeds of a few training steps on the CMU clips (tests/test_train_sweep.py, tests/test_ray_backend.py)
-base: {sources: [cmu], epochs: 1, batch_size: 8, max_steps_per_epoch: 2, warmup_steps: 1, stride: 4,
+# two seeds of a few training steps on the CMU clips (tests/test_train_sweep.py, tests/test_ray_backend.py);
+# stride 1: the subject split trains on 21 CMU windows of 3 s, enough for two batches of 8
+base: {sources: [cmu], epochs: 1, batch_size: 8, max_steps_per_epoch: 2, warmup_steps: 1, stride: 1,
        val_stride: 50, sensors: none, still_share: 0.0}
 grid: {seed: [0, 1]}
 """
