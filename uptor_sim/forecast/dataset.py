@@ -383,32 +383,12 @@ class FrameDrops:
         """``[windows, frames]`` bool, True where the frame is kept."""
         rate = rng.uniform(0.0, self.max_fraction, size=(windows, 1))
         independent = rng.random((windows, frames)) < rate
-        dropped = np.where(rng.random((windows, 1)) < self.burst_p, self._bursts(rng, rate, frames), independent)
+        bursts = markov_drops(rng, rate[:, 0], np.full(windows, self.mean_burst_frames), frames)
+        dropped = np.where(rng.random((windows, 1)) < self.burst_p, bursts, independent)
         dropped &= rng.random((windows, 1)) >= self.clean_p
         cap = int(np.floor(self.max_fraction * frames))
         order = np.argsort(np.argsort(np.where(dropped, rng.random(dropped.shape), np.inf), axis=1), axis=1)
         return ~(dropped & (order < cap))
-
-    def _bursts(self, rng: np.random.Generator, rate: np.ndarray, frames: int) -> np.ndarray:
-        """Missing-frame masks of a 2-state Markov chain with stationary missing fraction ``rate [W, 1]``.
-
-        Sampled through its holding times: alternating runs of geometric length (missing runs of mean
-        ``mean_burst_frames``, present runs of mean ``mean_burst_frames * (1 - rate) / rate``).
-        """
-        windows = rate.shape[0]
-        leave_missing = 1.0 / self.mean_burst_frames
-        enter_missing = np.clip(rate * leave_missing / np.maximum(1.0 - rate, 1e-9), 1e-6, 1.0)  # [W, 1]
-        start_missing = rng.random((windows, 1)) < rate
-        run = np.arange(frames)[None, :]  # run k of a window
-        run_missing = (run % 2 == 0) == start_missing  # runs alternate, starting in the drawn state
-        lengths = np.where(
-            run_missing,
-            rng.geometric(leave_missing, size=(windows, frames)),
-            rng.geometric(np.broadcast_to(enter_missing, (windows, frames))),
-        )
-        ends = np.cumsum(lengths, axis=1)  # frame index where each run stops
-        run_of_frame = (ends[:, None, :] <= np.arange(frames)[None, :, None]).sum(axis=2)  # [W, T]
-        return np.take_along_axis(run_missing, run_of_frame, axis=1)
 
 
 def drop_exact(rng: np.random.Generator, windows: int, frames: int, rate: float) -> np.ndarray:
