@@ -196,3 +196,20 @@ def test_cmu_walker_is_placed_and_heads_as_asked() -> None:
     np.testing.assert_allclose(start[:2], [2.0, -1.0], atol=1e-5)
     assert math.atan2(later[1] - start[1], later[0] - start[0]) == pytest.approx(0.7, abs=1e-3)
     assert 0.6 < np.linalg.norm(later[:2] - start[:2]) < 0.8  # about 1.3 m/s
+
+
+def test_a_clip_placed_again_is_placed_as_a_fresh_copy_of_it_would_be() -> None:
+    """The placement-free work is shared between people of one clip object (every random reset re-places the
+    same clips): a second placement, elsewhere and looping, equals the same placement of an equal new clip."""
+    clip = walker()
+    ReplayedPerson(clip, place(0.0, 0.0, 0.0), on_end="loop")
+    again = ReplayedPerson(clip, place(2.0, -1.0, 1.0), on_end="loop", time_offset_s=0.3)
+    fresh = ReplayedPerson(walker(), place(2.0, -1.0, 1.0), on_end="loop", time_offset_s=0.3)
+    np.testing.assert_array_equal(again.track, fresh.track)
+    np.testing.assert_array_equal(again.half_lengths_m, fresh.half_lengths_m)
+    for t_s in (0.0, 1.3, 7.9):
+        np.testing.assert_array_equal(again.joints_at(t_s), fresh.joints_at(t_s))
+    held = ReplayedPerson(clip, place(2.0, -1.0, 1.0), on_end="hold", time_offset_s=0.3)
+    fresh_held = ReplayedPerson(walker(), place(2.0, -1.0, 1.0), on_end="hold", time_offset_s=0.3)
+    np.testing.assert_array_equal(held.track, fresh_held.track)
+    assert [c.start for c in held.cycles] == [c.start for c in fresh_held.cycles]

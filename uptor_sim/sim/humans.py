@@ -211,6 +211,49 @@ class _Cycle(NamedTuple):
 # --- one person -------------------------------------------------------------------------------------
 
 
+class _Prepared(NamedTuple):
+    """What a person takes from a clip before it is placed: the (nav17) skeleton's resampled joints, their
+    facing (cut to the cruising stretch for a looping person), the rate and the half bone lengths."""
+
+    skeleton: Skeleton
+    looping: bool  # looping asked for, and more than one frame to loop
+    rate_hz: float
+    joints: np.ndarray
+    facing: np.ndarray
+    half_lengths_m: np.ndarray
+
+
+_PREPARED: dict[tuple[int, str, bool], tuple[MotionClip, _Prepared]] = {}
+_PREPARED_CAPACITY = 128
+
+
+def _prepared(clip: MotionClip, skeleton: str, loop: bool) -> _Prepared:
+    """The placement-free part of a :class:`ReplayedPerson`, computed once per clip object (clips are immutable;
+    the entry holds the clip, so its id is not reused while cached): random scenarios place the same clips
+    again and again, at every reset."""
+    key = (id(clip), skeleton, loop)
+    hit = _PREPARED.get(key)
+    if hit is not None and hit[0] is clip:
+        return hit[1]
+    source = clip.to_skeleton("nav17") if skeleton == "nav17" else clip
+    if source.num_frames > 1:
+        source = source.resample(source.rate_hz)
+    rate_hz = source.rate_hz if source.num_frames > 1 else 1.0
+    looping = loop and source.num_frames > 1
+    lengths = np.median(source.bone_lengths(), axis=0)
+    joints, facing = source.joints, _facing(source)
+    if looping:
+        first, final = _cruising_stretch(joints, source.skeleton.root, rate_hz)
+        joints, facing = joints[first : final + 1], facing[first : final + 1]
+    prepared = _Prepared(
+        source.skeleton, looping, rate_hz, joints, facing, np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
+    )
+    if len(_PREPARED) >= _PREPARED_CAPACITY:
+        _PREPARED.clear()
+    _PREPARED[key] = (clip, prepared)
+    return prepared
+
+
 class ReplayedPerson:
     """One recorded person placed in the world; ``joints_at(t_s)`` gives their joints at sim time ``t_s``.
 
@@ -236,25 +279,19 @@ class ReplayedPerson:
             raise ScenarioError(f"skeleton: expected nav17 or native, found {skeleton!r}")
         if not speed_scale > 0:
             raise ScenarioError(f"speed_scale: expected a positive factor, found {speed_scale}")
-        source = clip.to_skeleton("nav17") if skeleton == "nav17" else clip
-        if source.num_frames > 1:
-            source = source.resample(source.rate_hz)
+        prepared = _prepared(clip, skeleton, on_end == "loop")
+        looping = prepared.looping
         self.clip_id = clip.meta.clip_id
-        self.skeleton = source.skeleton
+        self.skeleton = prepared.skeleton
         self.on_end: OnEnd = on_end
         self.time_offset_s = float(time_offset_s)
         self.speed_scale = float(speed_scale)
-        self.rate_hz = source.rate_hz if source.num_frames > 1 else 1.0
+        self.rate_hz = prepared.rate_hz
         self.bones = np.asarray(self.skeleton.edges, dtype=np.int64).reshape(-1, 2)
         self.radii_m = bone_radii(self.skeleton)
-        lengths = np.median(source.bone_lengths(), axis=0)
-        self.half_lengths_m = np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
+        self.half_lengths_m = prepared.half_lengths_m
         root = self.skeleton.root
-        joints, facing = source.joints, _facing(source)
-        looping = on_end == "loop" and source.num_frames > 1
-        if looping:
-            first, final = _cruising_stretch(joints, root, self.rate_hz)
-            joints, facing = joints[first : final + 1], facing[first : final + 1]
+        joints, facing = prepared.joints, prepared.facing
         last = len(joints) - 1
         self.duration_s = last / self.rate_hz
         anchor = round(min(max(0.0, -self.time_offset_s * self.speed_scale) * self.rate_hz, last))
