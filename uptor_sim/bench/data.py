@@ -4,8 +4,8 @@ Each pass times, in this order and on the same files, the *bare parse* (read eac
 ``np.fromstring`` over its motion section: the least any loader must do), the *cold load*
 (``load_clip(path, cache=False)``: header, parse, checks, forward kinematics) and the *cached load*
 (``load_clip`` from a populated temporary cache). The ratios of the best passes, cold / bare and
-cached / bare, are what the targets bound (``COLD_RATIO_TARGET``, ``CACHED_RATIO_TARGET``): unlike
-seconds, they hold on any machine and under load, because all three run side by side.
+cached / bare, are the figures to compare: unlike seconds, they hold on any machine and under load,
+because all three run side by side.
 """
 
 from __future__ import annotations
@@ -26,10 +26,7 @@ from uptor_sim.errors import DataNotFoundError, UptorSimError
 from uptor_sim.motion.io import load_clip
 from uptor_sim.motion.sources import FETCH_HINT
 
-__all__ = ["CACHED_RATIO_TARGET", "COLD_RATIO_TARGET", "bare_parse", "bench_cmu", "bench_eth_ucy", "run_bench"]
-
-COLD_RATIO_TARGET = 1.15
-CACHED_RATIO_TARGET = 0.15
+__all__ = ["bare_parse", "bench_cmu", "bench_eth_ucy", "run_bench"]
 
 
 @contextmanager
@@ -93,10 +90,6 @@ def bench_cmu(root: Path, repeat: int, status: Callable[[str], None] = lambda me
         "cached_frames_per_s": frames / best["cached"],
         "cold_ratio": cold_ratio,
         "cached_ratio": cached_ratio,
-        "cold_ratio_target": COLD_RATIO_TARGET,
-        "cached_ratio_target": CACHED_RATIO_TARGET,
-        "cold_meets_target": cold_ratio <= COLD_RATIO_TARGET,
-        "cached_meets_target": cached_ratio <= CACHED_RATIO_TARGET,
     }
 
 

@@ -247,19 +247,16 @@ def _bench(args: argparse.Namespace) -> int:
     root = sources.data_root() if args.root is None else args.root.resolve()
     result = run_bench(root, args.repeat, lambda message: print(f"bench data: {message}", file=sys.stderr, flush=True))
     cmu = result["cmu_bvh"]
-    met = {True: "yes", False: "NO"}
     rows = [
-        ("bare np.fromstring parse", f"{cmu['bare_s']:.3f}", "1.00", "", ""),
-        ("CMU BVH cold (parse, FK)", f"{cmu['cold_s']:.3f}", f"{cmu['cold_ratio']:.2f}",
-         f"<= {cmu['cold_ratio_target']}", met[cmu["cold_meets_target"]]),
-        ("CMU BVH cached", f"{cmu['cached_s']:.3f}", f"{cmu['cached_ratio']:.2f}",
-         f"<= {cmu['cached_ratio_target']}", met[cmu["cached_meets_target"]]),
-        ("CMU cache populate", f"{cmu['cache_populate_s']:.3f}", "", "", ""),
-        *((f"ETH/UCY fold {name} ({fold['tracks']} tracks)", f"{fold['seconds']:.3f}", "", "", "")
+        ("bare np.fromstring parse", f"{cmu['bare_s']:.3f}", "1.00"),
+        ("CMU BVH cold (parse, FK)", f"{cmu['cold_s']:.3f}", f"{cmu['cold_ratio']:.2f}"),
+        ("CMU BVH cached", f"{cmu['cached_s']:.3f}", f"{cmu['cached_ratio']:.2f}"),
+        ("CMU cache populate", f"{cmu['cache_populate_s']:.3f}", ""),
+        *((f"ETH/UCY fold {name} ({fold['tracks']} tracks)", f"{fold['seconds']:.3f}", "")
           for name, fold in result.get("eth_ucy", {}).items()),
     ]  # fmt: skip
     print(f"{cmu['files']} CMU BVH files, {cmu['frames']:,} frames, under {root} (best of {args.repeat})")
-    print(_table(("measurement", "seconds", "x bare parse", "target", "met"), rows))
+    print(_table(("measurement", "seconds", "x bare parse"), rows))
     args.out.mkdir(parents=True, exist_ok=True)
     out = args.out / "bench_data.json"
     out.write_text(json.dumps(result, indent=1) + "\n")

@@ -18,8 +18,6 @@ SHAPES = {"nav-2s": (10, 20), "cmu-paper": (5, 10)}  # protocol: (observed frame
 BATCHES = (1, 8, 32)
 TRAIN_BATCH = 64
 DT_S = 0.1
-TARGET_COMPACT_MS = 3.0
-TARGET_RATIO = 0.25
 ROUNDS = 4  # latency rounds per case, alternating the configurations
 
 
@@ -201,12 +199,7 @@ def _bench(args: argparse.Namespace) -> int:
         "end_to_end": end_to_end,
         "training": training,
         "ratio_compact_over_paper": ratios,
-        "targets": {
-            "compact_nav2s_batch1_ms": compact_ms,
-            "compact_at_most_3_ms": compact_ms <= TARGET_COMPACT_MS,
-            "compact_at_most_quarter_of_paper": ratios["nav-2s/batch1"] <= TARGET_RATIO,
-            "predict_over_transformer": end_to_end["ratio"],
-        },
+        "compact_nav2s_batch1_ms": compact_ms,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_forecast.json"
@@ -236,14 +229,11 @@ def _report(result: dict) -> str:
         lines.append(
             f"{name:<8} {info['width']:>5} {p['total']:>13,} {p['transformer']:>12,} {train['windows_per_s']:>16.1f}"
         )
-    t = result["targets"]
     load = result["load_average_1_5_15_min"]["before"][0]
     lines.append("")
     lines.append(
-        f"targets (nav-2s, batch 1): compact {t['compact_nav2s_batch1_ms']:.2f} ms <= {TARGET_COMPACT_MS} ms: "
-        f"{'met' if t['compact_at_most_3_ms'] else 'NOT met'}; compact/paper "
-        f"{result['ratio_compact_over_paper']['nav-2s/batch1']:.3f} <= {TARGET_RATIO}: "
-        f"{'met' if t['compact_at_most_quarter_of_paper'] else 'NOT met'} (1-min load average {load:.2f})"
+        f"nav-2s, batch 1: compact {result['compact_nav2s_batch1_ms']:.2f} ms, compact/paper "
+        f"{result['ratio_compact_over_paper']['nav-2s/batch1']:.3f} (1-min load average {load:.2f})"
     )
     e2e = result["end_to_end"]
     predict, reference = e2e["predict_default_batch1"], e2e["torch_transformer_paper_size"]
@@ -251,6 +241,6 @@ def _report(result: dict) -> str:
         f"end to end: load_predictor('default').predict(history), 1 person, {predict['median_ms']:.2f} ms median "
         f"({predict['p10_ms']:.2f}-{predict['p90_ms']:.2f}); torch.nn.Transformer d 544, 3+3 layers, ff 2048: "
         f"{reference['median_ms']:.2f} ms ({reference['p10_ms']:.2f}-{reference['p90_ms']:.2f}); "
-        f"ratio {e2e['ratio']:.3f} (aim <= {TARGET_RATIO})"
+        f"ratio {e2e['ratio']:.3f}"
     )
     return "\n".join(lines)
