@@ -26,7 +26,8 @@ from uptor_sim.errors import ConfigError, SweepError
 __all__ = ["FORWARDED_ENV", "RayBackend", "import_ray"]
 
 FORWARDED_ENV = ("UPTOR_SIM_DATA", "UPTOR_SIM_CACHE")
-"""Variables of the driver's environment that every Ray task sees (the data must be at that path on every node)."""
+"""Variables of the driver's environment that every Ray task sees (the data must be at that path on every node)
+when the backend joins a Ray started elsewhere (a local Ray it starts inherits the whole environment)."""
 
 WAIT_S = 0.5  # longest blocking wait, so that SIGINT and SIGTERM reach the sweep at once
 
@@ -73,8 +74,8 @@ class RayBackend:
     """Runs tasks as Ray tasks (``num_cpus`` and ``num_gpus`` each), at most ``workers`` at a time.
 
     Connects to the cluster at ``address`` (``auto``, ``HOST:PORT`` or ``ray://HOST:10001``), to the Ray this
-    process already started, or starts a local one (``num_cpus``: its CPUs, default all); only a Ray it started
-    is shut down by :meth:`close`. ``workers=None`` is the cluster's CPUs divided by ``num_cpus``.
+    process already started, or starts a local one with all this machine's CPUs; only a Ray it started is
+    shut down by :meth:`close`. ``workers=None`` is the cluster's CPUs divided by ``num_cpus``.
     """
 
     def __init__(
@@ -85,18 +86,17 @@ class RayBackend:
         runner: Callable[[Any], Any] = run_task,
         num_cpus: float = 1.0,
         num_gpus: float = 0.0,
-        local_cpus: int | None = None,
     ) -> None:
         if workers is not None and workers < 1:
             raise SweepError(f"workers: expected at least 1, found {workers}")
         self._ray = ray = import_ray()
         self._started = not ray.is_initialized()
         if self._started:
-            local = {"num_cpus": local_cpus, "include_dashboard": False} if address is None else {}
-            ray.init(address=address, **local)
+            ray.init(address=address, **({"include_dashboard": False} if address is None else {}))
         self.cluster_cpus = float(ray.cluster_resources().get("CPU", 1.0))
         self.workers = workers or max(1, int(self.cluster_cpus // num_cpus))
-        env = {name: os.environ[name] for name in FORWARDED_ENV if name in os.environ}
+        # a Ray started here inherits this process's environment; one started elsewhere is told the data's path
+        env = {} if self._started else {name: os.environ[name] for name in FORWARDED_ENV if name in os.environ}
         self._remote = ray.remote(_execute).options(
             num_cpus=num_cpus, num_gpus=num_gpus, max_retries=0, runtime_env={"env_vars": env} if env else None
         )
