@@ -12,9 +12,7 @@ def test_a_log_gets_one_line_per_ten_percent() -> None:
     assert list(progress(range(50), desc="cmu", unit="file", stream=stream)) == list(range(50))
     lines = stream.getvalue().splitlines()
     assert len(lines) == 10 and "\r" not in stream.getvalue()
-    assert lines[0].startswith("cmu: 10% (5 file of 50 file)") and lines[-1].startswith(
-        "cmu: 100% (50 file of 50 file)"
-    )
+    assert lines[0].startswith("cmu: 10% (5/50 files)") and lines[-1].startswith("cmu: 100% (50/50 files)")
 
 
 def test_manual_byte_updates_are_shown_in_units() -> None:

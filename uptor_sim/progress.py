@@ -2,7 +2,7 @@
 
 ``progress(items, desc="cmu", unit="file")`` wraps an iterable; ``progress(total=n, unit="B")`` gives a bar
 to ``update(k)`` by hand (``unit="B"`` counts bytes, shown as kB/MB). Either is a context manager. A CI log
-or a redirected run gets lines such as ``cmu: 40% (4 file of 10 file), 2.1 s`` instead of carriage-return redraws.
+or a redirected run gets lines such as ``cmu: 40% (4/10 files), 2.1 s`` instead of carriage-return redraws.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ STEP_PERCENT = 10.0  # a line per this many percent when the output is not a ter
 
 
 def _amount(value: float, unit: str) -> str:
-    """``12 file`` or, for bytes, ``3.4 MB``."""
+    """``12 files`` or, for bytes, ``3.4 MB``."""
     if unit != "B":
-        return f"{value:g} {unit}"
+        return f"{value:g} {unit}" if value == 1 else f"{value:g} {unit}s"
     scale, prefix = next(((f, p) for f, p in ((1e9, "G"), (1e6, "M"), (1e3, "k")) if value >= f), (1.0, ""))
     return f"{value / scale:.1f} {prefix}B" if prefix else f"{value:.0f} B"
 
@@ -65,10 +65,16 @@ class LineProgress(Generic[T]):
 
     def _line(self) -> None:
         percent = f"{100.0 * self.done / self.total:.0f}%" if self.total else "done"
-        total = f" of {_amount(self.total, self.unit)}" if self.total else ""
         elapsed_s = time.perf_counter() - self._start_s
-        print(f"{self.desc}: {percent} ({_amount(self.done, self.unit)}{total}), {elapsed_s:.1f} s",
-              file=self.stream, flush=True)  # fmt: skip
+        print(f"{self.desc}: {percent} ({self._counts()}), {elapsed_s:.1f} s", file=self.stream, flush=True)
+
+    def _counts(self) -> str:
+        """``4/10 files``, ``1.0 MB of 4.0 MB``, or the count alone when there is no total."""
+        if not self.total:
+            return _amount(self.done, self.unit)
+        if self.unit == "B":
+            return f"{_amount(self.done, 'B')} of {_amount(self.total, 'B')}"
+        return f"{self.done:g}/{_amount(self.total, self.unit)}"
 
     def close(self) -> None:
         if not self.total and self.done:
