@@ -24,26 +24,25 @@ __all__ = [
 ]
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1 (counts of steps, threads, windows, pixels)."""
+def _int_at_least(text: str, low: int) -> int:
+    """An integer >= ``low``, or an argparse error that shows what was found."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {value}")
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, found {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, found {value}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (counts of steps, threads, windows, pixels)."""
+    return _int_at_least(text, 1)
 
 
 def non_negative_int(text: str) -> int:
     """An integer >= 0 (seeds)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, found {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, found {value}")
-    return value
+    return _int_at_least(text, 0)
 
 
 def finite_float(text: str) -> float:

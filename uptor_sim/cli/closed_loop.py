@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uptor_sim.cli.args import file_with_suffix, fraction, output_folder, positive_int
+from uptor_sim.cli.args import file_with_suffix, fraction, non_negative_int, output_folder, positive_int
 from uptor_sim.errors import ConfigError
 
 DEFAULT_PREDICTORS = "none,constant_velocity,uptor,oracle,oracle_privileged"
@@ -41,17 +41,6 @@ def _fractions(text: str) -> list[float]:
     if len(set(values)) < len(values):
         raise argparse.ArgumentTypeError(f"expected distinct drop rates, found {text!r}")
     return values
-
-
-def _non_negative_int(text: str) -> int:
-    """An integer >= 0 (seeds, counts that may be zero)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, found {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, found {value}")
-    return value
 
 
 def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAction) -> None:
@@ -124,7 +113,7 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
     )
     parser.add_argument(
         "--rerun-episodes",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=0,
         help="record the N episodes with the least clearance to OUT/episodes/*.rrd (default 0)",
     )
@@ -145,7 +134,7 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
         help="apply this suite's jitter and time limit: --seed N is then episode N of the suite",
     )
     run.add_argument("--suites-file", type=Path, default=None, help="another suites file")
-    run.add_argument("--seed", type=_non_negative_int, default=0)
+    run.add_argument("--seed", type=non_negative_int, default=0)
     run.add_argument("--drop-rate", type=fraction, default=None, help="replace the sensor's whole-frame drop rate")
     run.add_argument("--out", type=output_folder, default=None, help="folder for episode.json")
     run.add_argument(
