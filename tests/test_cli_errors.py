@@ -106,7 +106,7 @@ def test_main_turns_errors_into_one_line(monkeypatch, capsys, error: BaseExcepti
 
 
 def test_command_modules_are_listed_explicitly() -> None:
-    on_disk = {p.stem for p in Path(cli.__file__).parent.glob("*.py")} - {"__init__", "args"}
+    on_disk = {p.stem for p in Path(cli.__file__).parent.glob("*.py")} - {"__init__", "__main__", "args"}
     assert set(cli.COMMAND_MODULES) == on_disk
 
 
@@ -118,3 +118,17 @@ def test_evaluate_with_one_predictor_prints_its_tables(data_root: Path, tmp_path
     assert cli.main([*argv, "--out", str(tmp_path / "eval")]) == 0
     out = capsys.readouterr().out
     assert "zero_velocity" in out and "targets" not in out
+
+
+def test_the_cli_runs_as_a_module() -> None:
+    """``python -m uptor_sim.cli`` is the same command line: a bad option is one line and exit 2."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "uptor_sim.cli", "bench", "closed-loop", "--seeds", "-3"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "--seeds" in done.stderr and "Traceback" not in done.stderr
