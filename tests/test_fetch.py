@@ -39,6 +39,18 @@ class Server:
     requests: list[tuple[str, str | None]] = field(default_factory=list)
 
 
+def _serve(handler: type[BaseHTTPRequestHandler], state: Server) -> Iterator[Server]:
+    """Serve ``handler`` on a free loopback port while the fixture's test runs; ``state.url`` is its address."""
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    yield state
+    httpd.shutdown()
+    httpd.server_close()
+    thread.join()
+
+
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[Server]:
     remote = tmp_path / "remote"
@@ -72,14 +84,7 @@ def server(tmp_path: Path) -> Iterator[Server]:
         def log_message(self, *args: object) -> None:
             pass
 
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-    state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
-    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    thread.start()
-    yield state
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
+    yield from _serve(Handler, state)
 
 
 def _local_index(root: Path, trials: dict[tuple[int, int], str]) -> None:
@@ -226,14 +231,7 @@ def mirror() -> Iterator[Server]:
         def log_message(self, *args: object) -> None:
             pass
 
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-    state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
-    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    thread.start()
-    yield state
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
+    yield from _serve(Handler, state)
 
 
 def test_bandai_fetch_shows_each_licence_then_downloads_and_skips_on_rerun(tmp_path: Path, mirror: Server) -> None:
