@@ -104,9 +104,11 @@ def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    """``num / den`` clipped to [0, 1], 0 where ``den`` is (nearly) zero."""
-    ok = den > _EPS_M2
-    return np.where(ok, np.clip(num / np.where(ok, den, 1.0), 0.0, 1.0), 0.0)
+    """``num / den`` clipped to [0, 1], 0 where ``den`` is (nearly) zero (in-place ufuncs: it runs per env step)."""
+    shape = np.shape(num)
+    out = np.zeros(shape if shape == np.shape(den) else np.broadcast_shapes(shape, np.shape(den)))
+    np.divide(num, den, out=out, where=den > _EPS_M2)
+    return np.minimum(np.maximum(out, 0.0, out=out), 1.0, out=out)
 
 
 # --- segments ------------------------------------------------------------------------------------
@@ -164,7 +166,7 @@ def vertical_segment_distance(
     s = _ratio(bb * f - c * e, a2 * e - bb * bb)
     t = (bb * s + f) / e
     s = np.where(t < 0.0, _ratio(-c, a2), np.where(t > 1.0, _ratio(bb - c, a2), s))
-    t = np.clip(t, 0.0, 1.0)
+    t = np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
     gx, gy = dx + s * d[..., 0], dy + s * d[..., 1]
     gz = a[..., 2] + s * d[..., 2] - z0 - t * h
     return np.sqrt(gx * gx + gy * gy + gz * gz)

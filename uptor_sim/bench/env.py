@@ -14,7 +14,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BENCH_CLIPS", "BENCH_PEOPLE", "bench_one", "bench_random", "bench_scenario", "run_bench", "toward_goal"]
+__all__ = [
+    "BENCH_CLIPS",
+    "BENCH_PEOPLE",
+    "bench_one",
+    "bench_random",
+    "bench_scenario",
+    "mean_interval",
+    "median_interval",
+    "run_bench",
+    "toward_goal",
+    "vector_backends",
+]
 
 BENCH_PEOPLE = (1, 5, 10)
 BENCH_CLIPS = ("cmu:07_01", "cmu:07_02", "cmu:08_01", "cmu:08_02", "cmu:09_01", "cmu:07_03", "cmu:08_03")
@@ -91,12 +102,85 @@ def _noisy_toward_goal(obs: dict[str, np.ndarray], rng: np.random.Generator) -> 
     return np.clip(toward_goal(obs) + rng.normal(0.0, 0.3, 2), -1.0, 1.0).astype(np.float32)
 
 
-def bench_random(steps: int, seed: int, workers: int = 2) -> dict[str, Any]:
-    """The default random scenario (a new one at every reset, as training sees it): the median reset, steps/s
-    with those resets in one process, and steps/s of ``workers`` worker processes (Gymnasium's async vector env).
+T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)  # t(0.975, df), df = 1..10
 
-    Wall and process CPU time are both reported (CPU time is what the code costs on a shared machine), with
-    the 1-minute load average at the start.
+
+def mean_interval(values: list[float]) -> dict[str, Any]:
+    """``{"mean", "ci95", "n"}`` of repeated measurements: Student's t interval (df above 10 take df = 10's
+    quantile, slightly wide), None where undefined."""
+    array = np.asarray(values, dtype=np.float64)
+    mean = float(array.mean()) if array.size else math.nan
+    if array.size < 2:
+        return {"mean": mean if math.isfinite(mean) else None, "ci95": [None, None], "n": int(array.size)}
+    half = T95[min(array.size - 1, len(T95)) - 1] * float(array.std(ddof=1)) / math.sqrt(array.size)
+    return {"mean": mean, "ci95": [mean - half, mean + half], "n": int(array.size)}
+
+
+def median_interval(values: list[float], seed: int = 0, n_boot: int = 2000) -> dict[str, Any]:
+    """``{"median", "ci95", "n"}`` with a bootstrap percentile interval of the median."""
+    array = np.asarray(values, dtype=np.float64)
+    if array.size == 0:
+        return {"median": None, "ci95": [None, None], "n": 0}
+    draws = np.random.default_rng(seed).integers(0, array.size, size=(n_boot, array.size))
+    low, high = np.quantile(np.median(array[draws], axis=1), [0.025, 0.975])
+    return {"median": float(np.median(array)), "ci95": [float(low), float(high)], "n": int(array.size)}
+
+
+def _vector_steps_per_s(backend: str, workers: int, rounds: int, warmup_rounds: int, seed: int) -> float:
+    """Env steps/s of ``workers`` worker processes of the default random scenario, after ``warmup_rounds``."""
+    import gymnasium as gym
+
+    rng = np.random.default_rng(seed)
+    if backend == "sb3-subproc":
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        vector = SubprocVecEnv([_random_env] * workers)
+        vector.seed(seed)
+        goals = vector.reset()["goal"]
+
+        def step(actions: np.ndarray) -> np.ndarray:
+            return vector.step(actions)[0]["goal"]
+    else:
+        vector = gym.make_vec("uptor_sim/HumanNav-v0", num_envs=workers, vectorization_mode="async")
+        goals = vector.reset(seed=seed)[0]["goal"]
+
+        def step(actions: np.ndarray) -> np.ndarray:
+            return vector.step(actions)[0]["goal"]
+
+    try:
+        for round_index in range(warmup_rounds + rounds):
+            if round_index == warmup_rounds:
+                start = time.perf_counter()
+            goals = step(np.stack([_noisy_toward_goal({"goal": goal}, rng) for goal in goals]))
+        return rounds * workers / (time.perf_counter() - start)
+    finally:
+        vector.close()
+
+
+def _random_env() -> Any:
+    """``HumanNav-v0`` of the default random scenario, made in a worker (which may not have imported uptor_sim)."""
+    import gymnasium as gym
+
+    import uptor_sim  # noqa: F401  (registers the env)
+
+    return gym.make("uptor_sim/HumanNav-v0")
+
+
+def vector_backends() -> tuple[str, ...]:
+    """The vectorised envs to time: Gymnasium's async vector env, and Stable-Baselines3's where it is installed."""
+    import importlib.util
+
+    return ("gymnasium-async", "sb3-subproc") if importlib.util.find_spec("stable_baselines3") else ("gymnasium-async",)
+
+
+def bench_random(steps: int, seed: int, workers: int = 2, warmup_resets: int = 20, segments: int = 5) -> dict[str, Any]:
+    """The default random scenario (a new one at every reset, as training sees it): reset time, steps/s with
+    resets in one process, and steps/s of 1 and ``workers`` worker processes of each vectorised env.
+
+    The process first does ``warmup_resets`` resets (a training process is past them in its first seconds:
+    they load clips and compile the pooled scenes), as do the workers (``warmup_resets`` rounds); the first,
+    cold reset is reported apart. Steps/s are measured over ``segments`` equal stretches and given as mean
+    and 95 % interval; wall and process CPU time are both reported, with the 1-minute load average at the start.
     """
     import os
 
@@ -107,43 +191,59 @@ def bench_random(steps: int, seed: int, workers: int = 2) -> dict[str, Any]:
     load = os.getloadavg()[0]
     rng = np.random.default_rng(seed)
     env = gym.make("uptor_sim/HumanNav-v0").unwrapped
+    begin = time.perf_counter()
     obs, _ = env.reset(seed=seed)
-    reset_s, reset_cpu_s = [], []
-    start, start_cpu = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        obs, _, terminated, truncated, _ = env.step(_noisy_toward_goal(obs, rng))
-        if terminated or truncated:
-            begin, begin_cpu = time.perf_counter(), time.process_time()
-            obs, _ = env.reset()
-            reset_s.append(time.perf_counter() - begin)
-            reset_cpu_s.append(time.process_time() - begin_cpu)
-    wall_s, cpu_s = time.perf_counter() - start, time.process_time() - start_cpu
+    cold_reset_s = time.perf_counter() - begin
+    for _ in range(warmup_resets):
+        obs, _ = env.reset()
+    reset_s, reset_cpu_s, wall_rates, cpu_rates = [], [], [], []
+    stretch = max(1, steps // segments)
+    for _ in range(max(1, steps // stretch)):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        for _ in range(stretch):
+            obs, _, terminated, truncated, _ = env.step(_noisy_toward_goal(obs, rng))
+            if terminated or truncated:
+                begin, begin_cpu = time.perf_counter(), time.process_time()
+                obs, _ = env.reset()
+                reset_s.append(time.perf_counter() - begin)
+                reset_cpu_s.append(time.process_time() - begin_cpu)
+        wall_rates.append(stretch / (time.perf_counter() - start))
+        cpu_rates.append(stretch / max(time.process_time() - start_cpu, 1e-9))
     env.close()
-    vector = gym.make_vec("uptor_sim/HumanNav-v0", num_envs=workers, vectorization_mode="async")
-    obs, _ = vector.reset(seed=seed)
+    single = mean_interval(wall_rates)
     rounds = max(1, steps // workers)
-    start = time.perf_counter()
-    for _ in range(rounds):
-        actions = np.stack([_noisy_toward_goal({"goal": goal}, rng) for goal in obs["goal"]])
-        obs, *_ = vector.step(actions)
-    vector_steps_per_s = rounds * workers / (time.perf_counter() - start)
-    vector.close()
-    single = steps / wall_s
+    vector = {
+        backend: {
+            count: _vector_steps_per_s(backend, count, rounds, warmup_resets, seed) for count in sorted({1, workers})
+        }
+        for backend in vector_backends()
+    }
     return {
-        "steps": steps,
+        "steps": stretch * len(wall_rates),
         "resets": len(reset_s),
-        "reset_ms_median": 1e3 * float(np.median(reset_s)) if reset_s else math.nan,
-        "reset_cpu_ms_median": 1e3 * float(np.median(reset_cpu_s)) if reset_cpu_s else math.nan,
+        "cold_reset_ms": 1e3 * cold_reset_s,
+        "reset_ms": _scaled(median_interval(reset_s), 1e3),
+        "reset_cpu_ms": _scaled(median_interval(reset_cpu_s), 1e3),
         "steps_per_s_with_resets": single,
-        "cpu_steps_per_s_with_resets": steps / cpu_s,
+        "cpu_steps_per_s_with_resets": mean_interval(cpu_rates),
         "workers": workers,
-        "vector_steps_per_s": vector_steps_per_s,
-        "vector_scaling": vector_steps_per_s / single,
+        "vector_steps_per_s": {backend: {str(k): v for k, v in rates.items()} for backend, rates in vector.items()},
+        "vector_scaling": {backend: rates[workers] / single["mean"] for backend, rates in vector.items()},
         "load_average_1min": load,
     }
 
 
-def run_bench(steps: int, seed: int) -> dict[str, Any]:
+def _scaled(summary: dict[str, Any], factor: float) -> dict[str, Any]:
+    """A ``median_interval`` summary with its figures multiplied by ``factor`` (seconds to milliseconds)."""
+    median = summary["median"]
+    return {
+        "median": None if median is None else median * factor,
+        "ci95": [None if v is None else v * factor for v in summary["ci95"]],
+        "n": summary["n"],
+    }
+
+
+def run_bench(steps: int, seed: int, warmup_resets: int = 20) -> dict[str, Any]:
     """The env benchmark as one JSON-ready report: a warm-up, then ``steps`` timed steps per people count."""
     bench_one(1, 50, seed)  # warm up: imports, clip loading, first compile
     results = [bench_one(count, steps, seed) for count in BENCH_PEOPLE]
@@ -161,6 +261,6 @@ def run_bench(steps: int, seed: int) -> dict[str, Any]:
             "python": platform.python_version(),
         },
         "results": results,
-        "random": bench_random(steps, seed),
+        "random": bench_random(steps, seed, warmup_resets=warmup_resets),
     }
     return report

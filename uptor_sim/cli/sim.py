@@ -30,6 +30,12 @@ def register(commands: Any, bench: Any) -> None:
     env.add_argument("--out", type=output_folder, default=Path("runs/bench"), help="folder for bench_env.json")
     env.add_argument("--steps", type=positive_int, default=2000, help="timed env steps per people count")
     env.add_argument("--seed", type=non_negative_int, default=0)
+    env.add_argument(
+        "--warmup",
+        type=non_negative_int,
+        default=20,
+        help="resets (and worker rounds) before the random-scenario timing",
+    )
     env.set_defaults(func=_bench_env)
 
 
@@ -78,7 +84,7 @@ def _render(args: argparse.Namespace) -> int:
 def _bench_env(args: argparse.Namespace) -> int:
     from uptor_sim.bench.env import run_bench
 
-    report = run_bench(args.steps, args.seed)
+    report = run_bench(args.steps, args.seed, args.warmup)
     results = report["results"]
     print(f"{'people':>6} {'steps/s':>9} {'cpu steps/s':>12} {'us/step':>9} {'mj_step':>8} {'python':>7} {'resets':>6}")
     for row in results:
@@ -86,15 +92,35 @@ def _bench_env(args: argparse.Namespace) -> int:
             f"{row['people']:>6} {row['steps_per_s']:>9.0f} {row['cpu_steps_per_s']:>12.0f} {row['us_per_step']:>9.0f} "
             f"{row['mj_step_share']:>8.0%} {row['python_share']:>7.0%} {row['resets']:>6}"
         )
-    r = report["random"]
-    print(
-        f"random scenarios: reset {r['reset_ms_median']:.1f} ms median ({r['reset_cpu_ms_median']:.1f} ms CPU), "
-        f"{r['steps_per_s_with_resets']:.0f} steps/s with resets ({r['cpu_steps_per_s_with_resets']:.0f} CPU), "
-        f"{r['workers']} workers {r['vector_steps_per_s']:.0f} steps/s (x{r['vector_scaling']:.2f}); "
-        f"load average {r['load_average_1min']:.1f}"
-    )
+    _print_random(report["random"])
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_env.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {path}")
     return 0
+
+
+def _interval(summary: dict[str, Any], key: str = "mean", digits: int = 0) -> str:
+    """``value [low, high]`` of a bench summary (``-`` where undefined)."""
+    low, high = summary["ci95"]
+    value = summary[key]
+    text = "-" if value is None else f"{value:.{digits}f}"
+    return text if low is None else f"{text} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def _print_random(random: dict[str, Any]) -> None:
+    """The default random scenario's table: reset, one process, and the vectorised envs."""
+    print(f"\ndefault random scenario (1-min load average {random['load_average_1min']:.1f} at the start)")
+    rows = (
+        (f"reset, median of {random['reset_ms']['n']} (ms)", _interval(random["reset_ms"], "median", 1)),
+        ("reset CPU time, median (ms)", _interval(random["reset_cpu_ms"], "median", 1)),
+        ("first (cold) reset (ms)", f"{random['cold_reset_ms']:.1f}"),
+        ("steps/s with resets, one process", _interval(random["steps_per_s_with_resets"])),
+        ("CPU steps/s with resets", _interval(random["cpu_steps_per_s_with_resets"])),
+    )
+    for label, value in rows:
+        print(f"  {label:<34} {value}")
+    for backend, rates in random["vector_steps_per_s"].items():
+        counts = ", ".join(f"{count} worker(s) {rate:.0f}" for count, rate in rates.items())
+        scaling = random["vector_scaling"][backend]
+        print(f"  {backend} steps/s: {counts} (x{scaling:.2f} of one process)")

@@ -279,9 +279,12 @@ class HumanNavEnv(gym.Env):
         self._sensor = KeypointSensor(config, self.np_random.spawn(1)[0], occluder)
         self._history = SensorHistory(self.history_len, count, joints, 1.0 / config.rate_hz)
         width = people.joint_mask.shape[1]
-        self._flat_bones = (people.bones + (np.arange(count) * width)[:, None, None]).reshape(-1, 2)
+        self._bone_parents, self._bone_children = (
+            (people.bones + (np.arange(count) * width)[:, None, None]).reshape(-1, 2).T
+        )
         self._nav17_local = self._to_nav17 - (np.arange(count) * width)[:, None]
-        self._bone_mask = people.bone_mask
+        # what a capsule's axis distance loses to its radius and the robot's; -inf drops padded bones from the min
+        self._bone_reach_m = np.where(people.bone_mask, people.radii_m + FOOTPRINT_RADIUS_M, -np.inf)
         self._robot_height_m = _footprint_height_m(scene)
         self._human_contact = np.zeros(count, dtype=bool)
         self._static_contact = False
@@ -435,11 +438,12 @@ class HumanNavEnv(gym.Env):
         The robot's body is taken as every point within its footprint radius of the vertical segment from the
         floor to the top of its chassis: exact beside the chassis, slightly conservative above its top rim.
         """
-        x, y, _ = self._robot.pose
-        ends = self._joints.reshape(-1, 3)[self._flat_bones]
-        axis = vertical_segment_distance(np.array([x, y]), (0.0, self._robot_height_m), ends[:, 0], ends[:, 1])
-        gap = axis.reshape(self._bone_mask.shape) - self._people.radii_m - FOOTPRINT_RADIUS_M
-        gap = np.where(self._bone_mask, gap, np.inf).min(axis=1, initial=np.inf)
+        flat = self._joints.reshape(-1, 3)
+        heights_m = (0.0, self._robot_height_m)
+        axis = vertical_segment_distance(
+            self._robot.pose[:2], heights_m, flat[self._bone_parents], flat[self._bone_children]
+        )
+        gap = (axis.reshape(self._bone_reach_m.shape) - self._bone_reach_m).min(axis=1, initial=np.inf)
         return np.where(self._active, gap, np.inf)
 
     def _reward_terms(self, distance_m: float, clearance: np.ndarray, reached: bool) -> dict[str, float]:
@@ -623,8 +627,9 @@ def _nearest_tracks(
 
 def _padded(values: np.ndarray, rows: int, fill: float | bool | int) -> np.ndarray:
     """``values`` with its first axis padded to ``rows`` with ``fill``."""
-    out = np.full((rows, *values.shape[1:]), fill, dtype=values.dtype)
+    out = np.empty((rows, *values.shape[1:]), dtype=values.dtype)
     out[: values.shape[0]] = values
+    out[values.shape[0] :] = fill
     return out
 
 

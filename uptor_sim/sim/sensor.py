@@ -352,11 +352,15 @@ class KeypointSensor:
         joint_valid = visible & detected[:, None]
 
         sigma_m = cfg.noise_sigma_m + cfg.noise_sigma_per_m * distance_m[..., None]
-        measured = np.where(joint_valid[..., None], truth + noise_draw * sigma_m, 0.0).astype(np.float32)
+        noise_draw *= sigma_m
+        noise_draw += truth
+        measured = np.where(joint_valid[..., None], noise_draw, 0.0).astype(np.float32)
 
         new_tracks = detected & (self._track_ids < 0)
-        self._track_ids[new_tracks] = self._next_track_id + np.arange(int(new_tracks.sum()))
-        self._next_track_id += int(new_tracks.sum())
+        if new_tracks.any():
+            count_new = int(new_tracks.sum())
+            self._track_ids[new_tracks] = self._next_track_id + np.arange(count_new)
+            self._next_track_id += count_new
 
         frame = SensorFrame(self._next_capture_s, measured, joint_valid, detected, self._track_ids.copy())
         self._pending.append(frame)
@@ -373,14 +377,13 @@ class KeypointSensor:
 
     def _in_view(self, offset_m: np.ndarray, distance_m: np.ndarray, active: np.ndarray, yaw_rad: float) -> np.ndarray:
         """``[P, J]`` bool: joints of active people inside the field of view and range (offsets from the sensor)."""
-        horizontal_m = np.hypot(offset_m[..., 0], offset_m[..., 1])
-        forward_m = offset_m[..., 0] * math.cos(yaw_rad) + offset_m[..., 1] * math.sin(yaw_rad)
-        return (
-            active[:, None]
-            & (distance_m <= self.config.range_m)
-            & (forward_m >= self._cos_half_fov * horizontal_m)
-            & (np.abs(offset_m[..., 2]) <= self._tan_half_vfov * horizontal_m)
-        )
+        dx, dy, dz = np.moveaxis(offset_m, -1, 0)
+        horizontal_m = np.hypot(dx, dy)
+        visible = distance_m <= self.config.range_m
+        visible &= dx * math.cos(yaw_rad) + dy * math.sin(yaw_rad) >= self._cos_half_fov * horizontal_m
+        visible &= np.abs(dz) <= self._tan_half_vfov * horizontal_m
+        visible &= active[:, None]
+        return visible
 
     def _advance_schedule(self) -> None:
         """Move to the next tick: nominal time plus Gaussian jitter, kept within a third of a period."""
