@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import mujoco
@@ -12,7 +13,14 @@ import pytest
 from uptor_sim.errors import ScenarioError
 from uptor_sim.geometry import NAV17_BONE_RADII_M, bone_radii
 from uptor_sim.motion.clip import ClipMeta, MotionClip
-from uptor_sim.sim.humans import People, ReplayedPerson, load_clip_ref
+from uptor_sim.sim.humans import (
+    People,
+    ReplayedPerson,
+    cached_catalog,
+    load_clip_ref,
+    placed_person,
+    resolve_clip,
+)
 from uptor_sim.skeletons import get_skeleton
 
 NAV17 = get_skeleton("nav17")
@@ -213,3 +221,36 @@ def test_a_clip_placed_again_is_placed_as_a_fresh_copy_of_it_would_be() -> None:
     fresh_held = ReplayedPerson(walker(), place(2.0, -1.0, 1.0), on_end="hold", time_offset_s=0.3)
     np.testing.assert_array_equal(held.track, fresh_held.track)
     assert [c.start for c in held.cycles] == [c.start for c in fresh_held.cycles]
+
+
+def test_placed_people_are_shared_and_read_only() -> None:
+    """One person per clip object and arguments (random resets place each person twice): it equals a person
+    built afresh, and nothing it holds can be written to."""
+    clip = walker()
+    person = placed_person(clip, place(1.0, 2.0, 0.5), on_end="loop", time_offset_s=0.2)
+    assert placed_person(clip, place(1.0, 2.0, 0.5), on_end="loop", time_offset_s=0.2) is person
+    assert placed_person(clip, place(1.0, 2.0, 0.6), on_end="loop", time_offset_s=0.2) is not person
+    assert placed_person(walker(), place(1.0, 2.0, 0.5), on_end="loop", time_offset_s=0.2) is not person
+    fresh = ReplayedPerson(clip, place(1.0, 2.0, 0.5), on_end="loop", time_offset_s=0.2)
+    np.testing.assert_array_equal(person.track, fresh.track)
+    np.testing.assert_array_equal(person.joints_at(3.7), fresh.joints_at(3.7))
+    for array in (person.track, person.bones, person.radii_m, person.half_lengths_m, person.cycles[1].seam_m):
+        with pytest.raises(ValueError, match="read-only"):
+            array[...] = 0
+
+
+def test_clip_references_follow_the_data_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The catalog and the clip id index are read once per data root, and a changed root is seen at once."""
+    for name, trial in (("a", 1), ("b", 2)):
+        (tmp_path / name / "cmu" / "bvh" / "07").mkdir(parents=True)
+        (tmp_path / name / "cmu" / "index.csv").write_text(f"subject,trial,description,fps\n7,{trial},walk,120\n")
+        (tmp_path / name / "cmu" / "bvh" / "07" / f"07_0{trial}.bvh").write_text("HIERARCHY\n")
+    monkeypatch.setenv("UPTOR_SIM_DATA", str(tmp_path / "a"))
+    first = cached_catalog()
+    assert cached_catalog() is first and [e.clip_id for e in first] == ["cmu:07_01"]
+    assert resolve_clip("cmu:07_01") == (tmp_path / "a" / "cmu" / "bvh" / "07" / "07_01.bvh").resolve()
+    monkeypatch.setenv("UPTOR_SIM_DATA", str(tmp_path / "b"))
+    assert [e.clip_id for e in cached_catalog()] == ["cmu:07_02"]
+    assert resolve_clip("cmu:07_02").parent == (tmp_path / "b" / "cmu" / "bvh" / "07").resolve()
+    with pytest.raises(ScenarioError, match=r"'cmu:07_01': not a catalog id under .*b"):
+        resolve_clip("cmu:07_01")

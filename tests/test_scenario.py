@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from uptor_sim.errors import ScenarioError
-from uptor_sim.sim.humans import People, cached_catalog
+from uptor_sim.sim.humans import People, ReplayedPerson, cached_catalog, load_clip_ref
 from uptor_sim.sim.scenario import Scenario, dump_scenario, load_scenario, random_scenario
 from uptor_sim.sim.sensor import SensorConfig
 
@@ -164,3 +164,21 @@ def test_random_scenario_rejects_unknown_kinds() -> None:
         random_scenario(np.random.default_rng(0), "parade")  # type: ignore[arg-type]
     with pytest.raises(ScenarioError, match="unknown split 'val'"):
         random_scenario(np.random.default_rng(0), "crossing", "val")  # type: ignore[arg-type]
+
+
+@pytest.mark.data
+@pytest.mark.usefixtures("data_root")
+def test_random_scenarios_load_and_place_each_person_once() -> None:
+    """Clips are loaded once per process, and the people a random scenario placed to size its arena are the
+    ones its scene replays: equal to people placed afresh."""
+    assert load_clip_ref("cmu:07_01") is load_clip_ref("cmu:07_01")
+    scenario = random_scenario(np.random.default_rng(3), "mixed", "train", num_people=4)
+    people = People.from_scenario(scenario)
+    again = People.from_scenario(scenario)
+    assert all(a is b for a, b in zip(people.persons, again.persons, strict=True))
+    for person, config in zip(people.persons, scenario.people, strict=True):
+        clip = load_clip_ref(config.clip)
+        fresh = ReplayedPerson(
+            clip, config.placement, config.on_end, config.time_offset_s, speed_scale=config.speed_scale
+        )
+        np.testing.assert_array_equal(person.track, fresh.track)

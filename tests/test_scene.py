@@ -1,4 +1,4 @@
-"""The MuJoCo scene: what it contains, its collision rules, the mocap capsules, and its build time."""
+"""The MuJoCo scene: what it contains, its collision rules, the mocap capsules, its build time and the model pool."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from test_humans import place, walker  # the synthetic walker shared by the simulation tests
 
+from uptor_sim.sim import scene as scene_module
 from uptor_sim.sim.humans import People, ReplayedPerson
 from uptor_sim.sim.scenario import load_scenario
 from uptor_sim.sim.scene import (
@@ -122,3 +123,100 @@ def test_ten_people_build_fast() -> None:
     elapsed = time.perf_counter() - start
     assert scene.model.nmocap == 160
     assert elapsed < 0.2
+
+
+# --- the pool of compiled models ---------------------------------------------------------------------
+
+
+def sized_walker(scale: float, x: float = 1.0, y: float = 1.0) -> ReplayedPerson:
+    """A walker ``scale`` times the usual size, starting at ``(x, y)``, whose head sits on its neck (a
+    zero-length bone: a sphere)."""
+    clip = walker()
+    joints = clip.joints * np.float32(scale)
+    nav17 = get_skeleton("nav17")
+    joints[:, nav17.index("head")] = joints[:, nav17.index("neck")]
+    return ReplayedPerson(clip.replace(joints=joints), place(x, y, 2.0))
+
+
+def pool_scenario(start_yaw_rad: float) -> dict[str, object]:
+    """The test scenario under a name of its own (the pool is shared), with the robot starting at a given yaw."""
+    robot = {"start": {"x": -3.0, "y": 0.5, "yaw_rad": start_yaw_rad}, "goal": {"x": 3.0, "y": 0.0}}
+    return {**SCENARIO, "name": "pool-test", "robot": robot}
+
+
+def model_values(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every array of a compiled model, and its options and statistics, by name."""
+    values = {name: value for name in dir(model) if isinstance(value := getattr(model, name), np.ndarray)}
+    for group in ("opt", "stat"):
+        struct = getattr(model, group)
+        for name in dir(struct):
+            if not name.startswith("_") and isinstance(value := getattr(struct, name), float | int | np.ndarray):
+                values[f"{group}.{name}"] = np.asarray(value)
+    return values
+
+
+def drive_into_people(scene: Scene, steps: int) -> list[tuple[np.ndarray, ...]]:
+    """Drive the robot straight ahead for ``steps`` physics steps: its state and contacts after each."""
+    scene.data.ctrl[scene.robot_actuator_ids] = (1.0, 0.0, 0.0)
+    states = []
+    for _ in range(steps):
+        mujoco.mj_step(scene.model, scene.data)
+        contacts = scene.data.contact[: scene.data.ncon]
+        states.append((scene.data.qpos.copy(), scene.data.qvel.copy(), contacts.geom.copy(), contacts.dist.copy()))
+    return states
+
+
+def ray_hits(scene: Scene) -> list[tuple[float, int]]:
+    """Distance and geom of the first hit of rays fanned out from above the robot's start, over every group."""
+    hits = []
+    for angle in np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False):
+        geom = np.zeros(1, dtype=np.int32)
+        origin, direction = np.array([-3.0, 0.5, 1.0]), np.array([np.cos(angle), np.sin(angle), -0.05])
+        distance = mujoco.mj_ray(scene.model, scene.data, origin, direction, None, 1, scene.robot_body_id, geom)
+        hits.append((distance, int(geom[0])))
+    return hits
+
+
+def test_a_pooled_model_equals_a_freshly_compiled_one() -> None:
+    """A scene that reuses a dropped scene's model (other capsule sizes, another start yaw) has the model a
+    compile gives, and the same physics, contacts and ray casts as a scene compiled afresh."""
+    dropped = build_scene(load_scenario(pool_scenario(0.4)), [sized_walker(1.0), sized_walker(0.9)])
+    reused_model = dropped.model
+    del dropped
+    scenario = load_scenario(pool_scenario(-2.2))
+    ahead = (-3.0 + 1.2 * np.cos(-2.2), 0.5 + 1.2 * np.sin(-2.2))  # in the robot's way
+    pooled = build_scene(scenario, [sized_walker(1.1, *ahead), sized_walker(0.8)])
+    fresh = build_scene(scenario, [sized_walker(1.1, *ahead), sized_walker(0.8)])  # the pooled one lives: compiled
+    assert pooled.model is reused_model and fresh.model is not reused_model
+    assert int(mujoco.mjtGeom.mjGEOM_SPHERE) in pooled.model.geom_type[pooled.person_geom_ids]
+    expected = model_values(fresh.model)
+    for name, value in model_values(pooled.model).items():
+        np.testing.assert_array_equal(value, expected[name], err_msg=name)
+    pooled_run, fresh_run = drive_into_people(pooled, 150), drive_into_people(fresh, 150)
+    assert any(len(geoms) for _, _, geoms, _ in fresh_run)  # the robot did reach someone
+    for pooled_step, fresh_step in zip(pooled_run, fresh_run, strict=True):
+        for pooled_value, fresh_value in zip(pooled_step, fresh_step, strict=True):
+            np.testing.assert_array_equal(pooled_value, fresh_value)
+    assert ray_hits(pooled) == ray_hits(fresh)
+
+
+def test_a_scene_in_use_keeps_its_model_and_data() -> None:
+    scenario = load_scenario(pool_scenario(0.0))
+    first = build_scene(scenario, [sized_walker(1.0)])
+    second = build_scene(scenario, [sized_walker(1.2)])
+    assert second.model is not first.model and second.data is not first.data
+    geoms = first.person_geom_ids[0]
+    np.testing.assert_array_equal(first.model.geom_size[geoms, 1], first.half_lengths_m[0])
+    model = first.model
+    del first
+    third = build_scene(scenario, [sized_walker(0.7)])
+    assert third.model is model and third.data.time == 0.0
+
+
+def test_the_pool_is_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(scene_module, "SCENE_POOL_SIZE", 2)
+    for size in (6.0, 7.0, 8.0):
+        arena = {"size_m": [size, size]}
+        robot = {"start": {"x": -1.0, "y": 0.0}, "goal": {"x": 1.0, "y": 0.0}}
+        build_scene(load_scenario({"name": "pool-bound", "arena": arena, "robot": robot}), [])
+    assert len(scene_module._POOL) <= 2

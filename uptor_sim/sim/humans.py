@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol
@@ -31,18 +32,22 @@ from uptor_sim.errors import ScenarioError, UptorSimError
 from uptor_sim.geometry import bone_radii
 from uptor_sim.motion.clip import MotionClip
 from uptor_sim.motion.io import load_clip
-from uptor_sim.motion.sources import CatalogEntry, catalog, data_root
+from uptor_sim.motion.sources import DATA_ENV, CatalogEntry, catalog, data_root
 from uptor_sim.skeletons import Skeleton
 
 if TYPE_CHECKING:
     from uptor_sim.sim.scenario import Scenario
 
 __all__ = [
+    "CLIP_CACHE_SIZE",
     "HEADING_WINDOW_S",
+    "PERSON_CACHE_SIZE",
     "People",
     "ReplayedPerson",
     "cached_catalog",
+    "cached_data_root",
     "load_clip_ref",
+    "placed_person",
     "resolve_clip",
 ]
 
@@ -70,32 +75,61 @@ class PlacementLike(Protocol):
 
 # --- clip references ------------------------------------------------------------------------------
 
+CLIP_CACHE_SIZE = 2048  # clips (and their placement-free preparations) kept: above a catalog's ~1,000, still bounded
+PERSON_CACHE_SIZE = 64  # placed people kept: every person of the latest random scenarios, drawn and then replayed
+
+
+@functools.lru_cache(maxsize=8)
+def _data_root_for(configured: str, cache_home: str, home: str) -> Path:
+    """:func:`data_root` for one value of each setting it reads (the arguments are the cache key)."""
+    return data_root()
+
+
+def cached_data_root() -> Path:
+    """The data root, resolved once per value of ``$UPTOR_SIM_DATA``, ``$XDG_CACHE_HOME`` and ``$HOME``.
+
+    Resolving the root touches the filesystem; reading the settings does not, so a process that changes
+    them (as tests do) still gets the root they name.
+    """
+    environ = os.environ
+    return _data_root_for(environ.get(DATA_ENV, ""), environ.get("XDG_CACHE_HOME", ""), environ.get("HOME", ""))
+
 
 @functools.lru_cache(maxsize=4)
 def _catalog_at(root: str) -> tuple[CatalogEntry, ...]:
     return tuple(catalog(root=root))
 
 
-def cached_catalog() -> tuple[CatalogEntry, ...]:
-    """Every catalog entry under the current data root (read once per root and process)."""
-    return _catalog_at(str(data_root()))
+@functools.lru_cache(maxsize=4)
+def _clip_paths_at(root: str) -> dict[str, Path]:
+    """Clip id to file of every catalog entry under ``root`` (the first entry of an id, as a scan would find)."""
+    paths: dict[str, Path] = {}
+    for entry in _catalog_at(root):
+        paths.setdefault(entry.clip_id, entry.path)
+    return paths
+
+
+def cached_catalog(root: str | Path | None = None) -> tuple[CatalogEntry, ...]:
+    """Every catalog entry under ``root`` (default: the current data root), read once per root and process."""
+    return _catalog_at(str(cached_data_root() if root is None else root))
 
 
 def resolve_clip(ref: str) -> Path:
     """The file of a clip reference: a catalog id (``cmu:07_01``) or a path (relative to the data root)."""
+    root = cached_data_root()
     path = Path(ref).expanduser()
     if path.suffix:
-        resolved = path if path.is_absolute() else data_root() / path
+        resolved = path if path.is_absolute() else root / path
         if not resolved.is_file():
             raise ScenarioError(f"clip {ref!r}: no such file {resolved}")
         return resolved
-    for entry in cached_catalog():
-        if entry.clip_id == ref:
-            return entry.path
-    raise ScenarioError(f"clip {ref!r}: not a catalog id under {data_root()} (see `uptor-sim data list`)")
+    found = _clip_paths_at(str(root)).get(ref)
+    if found is None:
+        raise ScenarioError(f"clip {ref!r}: not a catalog id under {root} (see `uptor-sim data list`)")
+    return found
 
 
-@functools.lru_cache(maxsize=256)
+@functools.lru_cache(maxsize=CLIP_CACHE_SIZE)
 def _load(path: str) -> MotionClip:
     return load_clip(path)
 
@@ -205,7 +239,7 @@ class _Cycle(NamedTuple):
         """The cycle ``start..end`` of ``track [T, J, 3]`` (no step and no seam unless ``looping``)."""
         step = (track[end, root] - track[start, root]) * np.array([1.0, 1.0, 0.0]) if looping else np.zeros(3)
         seam = track[end] - (track[start] + step) if looping else np.zeros(track.shape[1:])
-        return cls(start, end, step.astype(np.float32), seam.astype(np.float32))
+        return cls(start, end, _frozen(step.astype(np.float32)), _frozen(seam.astype(np.float32)))
 
 
 # --- one person -------------------------------------------------------------------------------------
@@ -223,18 +257,10 @@ class _Prepared(NamedTuple):
     half_lengths_m: np.ndarray
 
 
-_PREPARED: dict[tuple[int, str, bool], tuple[MotionClip, _Prepared]] = {}
-_PREPARED_CAPACITY = 128
-
-
+@functools.lru_cache(maxsize=CLIP_CACHE_SIZE)
 def _prepared(clip: MotionClip, skeleton: str, loop: bool) -> _Prepared:
-    """The placement-free part of a :class:`ReplayedPerson`, computed once per clip object (clips are immutable;
-    the entry holds the clip, so its id is not reused while cached): random scenarios place the same clips
-    again and again, at every reset."""
-    key = (id(clip), skeleton, loop)
-    hit = _PREPARED.get(key)
-    if hit is not None and hit[0] is clip:
-        return hit[1]
+    """The placement-free part of a :class:`ReplayedPerson`, computed once per clip object (clips are immutable
+    and hash by identity): random scenarios place the same clips again and again, at every reset."""
     source = clip.to_skeleton("nav17") if skeleton == "nav17" else clip
     if source.num_frames > 1:
         source = source.resample(source.rate_hz)
@@ -245,17 +271,15 @@ def _prepared(clip: MotionClip, skeleton: str, loop: bool) -> _Prepared:
     if looping:
         first, final = _cruising_stretch(joints, source.skeleton.root, rate_hz)
         joints, facing = joints[first : final + 1], facing[first : final + 1]
-    prepared = _Prepared(
-        source.skeleton, looping, rate_hz, joints, facing, np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
-    )
-    if len(_PREPARED) >= _PREPARED_CAPACITY:
-        _PREPARED.clear()
-    _PREPARED[key] = (clip, prepared)
-    return prepared
+    half_lengths = np.where(lengths < MIN_BONE_LENGTH_M, 0.0, lengths / 2)
+    return _Prepared(source.skeleton, looping, rate_hz, _frozen(joints), _frozen(facing), _frozen(half_lengths))
 
 
 class ReplayedPerson:
     """One recorded person placed in the world; ``joints_at(t_s)`` gives their joints at sim time ``t_s``.
+
+    A person is immutable (its arrays are read-only), so one can be shared: :func:`placed_person` hands out
+    the same person for the same clip and arguments.
 
     The placement anchors the root at the clip time where the person's motion begins in the sim,
     ``max(0, -time_offset_s * speed_scale)``: the root is at ``(placement.x, placement.y)`` there, and
@@ -287,8 +311,8 @@ class ReplayedPerson:
         self.time_offset_s = float(time_offset_s)
         self.speed_scale = float(speed_scale)
         self.rate_hz = prepared.rate_hz
-        self.bones = np.asarray(self.skeleton.edges, dtype=np.int64).reshape(-1, 2)
-        self.radii_m = bone_radii(self.skeleton)
+        self.bones = _frozen(np.asarray(self.skeleton.edges, dtype=np.int64).reshape(-1, 2))
+        self.radii_m = _radii(self.skeleton)
         self.half_lengths_m = prepared.half_lengths_m
         root = self.skeleton.root
         joints, facing = prepared.joints, prepared.facing
@@ -301,7 +325,7 @@ class ReplayedPerson:
         if len(self.bones):
             low = np.minimum(track[:, self.bones[:, 0], 2], track[:, self.bones[:, 1], 2]) - self.radii_m
             track[..., 2] -= low.min()
-        self.track = track.astype(np.float32)
+        self.track = _frozen(track.astype(np.float32))
         # the stride cycles repeated before the clip (frames 0..walk_in_end) and after it (walk_on_start..last)
         facing = facing + yaw
         cycles = (
@@ -309,7 +333,12 @@ class ReplayedPerson:
             (_cycle_end(track, root, facing, self.rate_hz, last, -1), last),
         ) if looping else ((0, last), (0, last))  # fmt: skip
         self.cycles = tuple(_Cycle.of(track, root, a, b, looping) for a, b in cycles)
-        self._alone = _Tracks([self])
+
+    @functools.cached_property
+    def _alone(self) -> _Tracks:
+        """This person's track alone, for :meth:`joints_at` and :meth:`active_at`: built on first use, since
+        most people are only ever sampled together with the others (:class:`People`)."""
+        return _Tracks([self])
 
     def root_path_xy(self) -> np.ndarray:
         """``[T, 2]`` the placed root path over one pass of the clip."""
@@ -328,6 +357,57 @@ class ReplayedPerson:
             f"ReplayedPerson({self.clip_id!r}, skeleton={self.skeleton.name!r}, on_end={self.on_end!r}, "
             f"time_offset_s={self.time_offset_s}, duration_s={self.duration_s:.2f})"
         )
+
+
+class _Placement(NamedTuple):
+    """A placement as plain numbers (what :func:`placed_person` keys its cache by)."""
+
+    x: float
+    y: float
+    heading_rad: float
+
+
+@functools.lru_cache(maxsize=PERSON_CACHE_SIZE)
+def _placed(
+    clip: MotionClip,
+    x: float,
+    y: float,
+    heading_rad: float,
+    on_end: OnEnd,
+    time_offset_s: float,
+    skeleton: Literal["nav17", "native"],
+    speed_scale: float,
+) -> ReplayedPerson:
+    return ReplayedPerson(clip, _Placement(x, y, heading_rad), on_end, time_offset_s, skeleton, speed_scale)
+
+
+def placed_person(
+    clip: MotionClip,
+    placement: PlacementLike,
+    on_end: OnEnd = "hold",
+    time_offset_s: float = 0.0,
+    skeleton: Literal["nav17", "native"] = "nav17",
+    speed_scale: float = 1.0,
+) -> ReplayedPerson:
+    """``ReplayedPerson(clip, placement, ...)``, built once for the latest ``PERSON_CACHE_SIZE`` argument sets.
+
+    A random scenario places each person while it is drawn (to size the arena) and again when its scene is
+    built; both get the same (immutable) person. The key is the clip object and the exact numbers.
+    """
+    return _placed(clip, placement.x, placement.y, placement.heading_rad, on_end, time_offset_s, skeleton, speed_scale)
+
+
+@functools.lru_cache(maxsize=16)
+def _radii(skeleton: Skeleton) -> np.ndarray:
+    """``[E]`` the capsule radii of a skeleton's bones (:func:`bone_radii`), worked out once per skeleton."""
+    return _frozen(bone_radii(skeleton))
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array``: what a shared person or preparation holds can then not change under it."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 # --- many people ------------------------------------------------------------------------------------
@@ -507,7 +587,8 @@ class People:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> People:
-        """Load and place every person of a scenario; a bad clip reference names its field path."""
+        """Load and place every person of a scenario (people placed before are reused: :func:`placed_person`);
+        a bad clip reference names its field path."""
         persons = []
         for i, person in enumerate(scenario.people):
             try:
@@ -515,7 +596,7 @@ class People:
             except UptorSimError as exc:
                 raise ScenarioError(f"scenario {scenario.name!r}: people[{i}].clip: {exc}") from None
             persons.append(
-                ReplayedPerson(
+                placed_person(
                     clip, person.placement, person.on_end, person.time_offset_s, person.skeleton, person.speed_scale
                 )
             )

@@ -9,9 +9,10 @@ locomotion catalog's train or test split, so that planners can be trained and te
 
 from __future__ import annotations
 
+import functools
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -20,7 +21,15 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from uptor_sim.errors import ScenarioError
-from uptor_sim.sim.humans import ReplayedPerson, cached_catalog, load_clip_ref
+from uptor_sim.motion.clip import MotionClip
+from uptor_sim.sim.humans import (
+    CLIP_CACHE_SIZE,
+    ReplayedPerson,
+    cached_catalog,
+    cached_data_root,
+    load_clip_ref,
+    placed_person,
+)
 from uptor_sim.sim.robot import FOOTPRINT_RADIUS_M
 from uptor_sim.sim.sensor import SensorConfig
 
@@ -329,8 +338,9 @@ _ARENA_MARGIN_M = 1.5
 _NOMINAL_SPEED_FRACTION = 0.6  # the robot's assumed cruise speed when timing encounters
 
 
-def _locomotion_clips(split: str, activities: frozenset[str]) -> list[str]:
-    ids = [e.clip_id for e in cached_catalog() if e.locomotion and e.split == split and e.activity in activities]
+def _locomotion_clips(split: str, activities: frozenset[str]) -> tuple[str, ...]:
+    """The ids of the locomotion clips of ``split`` doing one of ``activities``, in catalog order."""
+    ids = _locomotion_clips_at(str(cached_data_root()), split, activities)
     if not ids:
         raise ScenarioError(
             f"random_scenario: the {split!r} catalog split has no clips of activity {sorted(activities)}"
@@ -338,13 +348,30 @@ def _locomotion_clips(split: str, activities: frozenset[str]) -> list[str]:
     return ids
 
 
-def _draw_clip(rng: np.random.Generator, clip_ids: list[str]) -> str:
+@functools.lru_cache(maxsize=32)
+def _locomotion_clips_at(root: str, split: str, activities: frozenset[str]) -> tuple[str, ...]:
+    """:func:`_locomotion_clips` under one data root, listed once (every encounter of every reset asks)."""
+    entries = cached_catalog(root)
+    return tuple(e.clip_id for e in entries if e.locomotion and e.split == split and e.activity in activities)
+
+
+def _draw_clip(rng: np.random.Generator, clip_ids: Sequence[str]) -> str:
     """A clip id whose root travels at least ``_MIN_TRAVEL_M``, drawn uniformly (redrawn when too short)."""
     for _ in range(50):
         clip_id = clip_ids[int(rng.integers(len(clip_ids)))]
         if load_clip_ref(clip_id).distance_travelled_m() >= _MIN_TRAVEL_M:
             return clip_id
     raise ScenarioError(f"random_scenario: no clip among {len(clip_ids)} travels {_MIN_TRAVEL_M} m or more")
+
+
+_ORIGIN = Placement(x=0.0, y=0.0, heading_rad=0.0)
+
+
+@functools.lru_cache(maxsize=CLIP_CACHE_SIZE)
+def _at_origin(clip: MotionClip) -> ReplayedPerson:
+    """The clip's person placed at the origin heading along +x, at its own speed: the root path that
+    :func:`_through` moves and turns, kept per clip (random scenarios draw the same clips again and again)."""
+    return ReplayedPerson(clip, _ORIGIN)
 
 
 def _rotate(x: float, y: float, yaw_rad: float) -> tuple[float, float]:
@@ -361,7 +388,9 @@ def _through(
     speed_scale: float = 1.0,
 ) -> dict[str, Any]:
     """A person whose root passes ``point`` at sim time ``meet_s``, travelling along ``heading_rad`` at its start."""
-    local = ReplayedPerson(load_clip_ref(clip_id), Placement(x=0.0, y=0.0, heading_rad=0.0), speed_scale=speed_scale)
+    clip = load_clip_ref(clip_id)
+    # an overtaker's speed is drawn anew each time: its person would only crowd the cache out
+    local = _at_origin(clip) if speed_scale == 1.0 else ReplayedPerson(clip, _ORIGIN, speed_scale=speed_scale)
     clip_s = min(float(rng.uniform(0.3, 0.7)) * local.duration_s, meet_s * speed_scale)
     along = local.joints_at(clip_s / speed_scale)[local.skeleton.root]
     dx, dy = _rotate(float(along[0]), float(along[1]), heading_rad)
@@ -455,7 +484,7 @@ def _laid_out(
     time_limit_s = round(2.5 * length_m / max_speed_mps + 5.0, 1)
     extent = [abs(c) for c in (*start, *goal)]
     for person in people:
-        replay = ReplayedPerson(
+        replay = placed_person(  # the person People.from_scenario will place again, built once
             load_clip_ref(person["clip"]),
             Placement(**person["placement"]),
             time_offset_s=person["time_offset_s"],

@@ -12,12 +12,19 @@ group  what                contype  conaffinity  collides with
 2      robot               2        1 | 4        walls, obstacles, people
 3      people (capsules)   4        0            the robot (never each other)
 =====  ==================  =======  ===========  ==========================================
+
+Compiling a scene takes milliseconds, and a random scenario differs at every reset. Most of what differs
+leaves the compiled structure alone (the people's capsule sizes, the tracking camera's pose), so
+:func:`build_scene` keeps a pool of compiled models and reuses one whose structure matches, with the new
+values written in: the model then equals what compiling would have given.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import threading
+import weakref
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -37,6 +44,7 @@ __all__ = [
     "GROUP_ROBOT",
     "GROUP_STATIC",
     "HIDDEN_POS_M",
+    "SCENE_POOL_SIZE",
     "RobotContacts",
     "Scene",
     "build_scene",
@@ -48,6 +56,8 @@ HIDDEN_POS_M = (0.0, 0.0, -100.0)  # where absent people wait, far below the flo
 ROBOT_PREFIX = "robot/"
 TRACKING_CAMERA, TOPDOWN_CAMERA = "tracking", "topdown"
 _TRACKING_OFFSET_M = (-3.2, -1.6, 2.6)  # tracking camera position relative to the robot, in its start frame
+PERSON_DENSITY_KG_M3 = 1000.0  # of the capsules: MuJoCo's default, given so that pooled models can weigh them too
+SCENE_POOL_SIZE = 32  # compiled models kept: random scenarios come in about 20 structures (arena size, people)
 _PERSON_COLOURS = (
     (0.90, 0.45, 0.25), (0.30, 0.65, 0.35), (0.60, 0.40, 0.75), (0.85, 0.70, 0.20), (0.25, 0.60, 0.80),
     (0.80, 0.35, 0.55), (0.55, 0.55, 0.30), (0.35, 0.45, 0.70), (0.75, 0.50, 0.40), (0.40, 0.70, 0.65),
@@ -69,6 +79,9 @@ class Scene:
     ``person_mocap_ids`` and ``person_geom_ids`` are ``[P, B]`` (-1 where a person's skeleton has
     fewer bones than the largest); ``bone_joints [P, B, 2]`` are (parent, child) joint indices of
     each capsule, ``half_lengths_m`` and ``radii_m`` its fixed size.
+
+    The scene owns its ``model`` and ``data`` while it lives; once it is gone, :func:`build_scene` may hand
+    them to another scene with other values written in. Keep the scene, not only its model or data.
     """
 
     scenario: Scenario
@@ -279,18 +292,22 @@ def _add_robot(spec: mujoco.MjSpec, scenario: Scenario) -> None:
     """Attach the robot MJCF at the origin (its joints carry the pose) with a camera that follows it."""
     robot = mujoco.MjSpec.from_file(str(ROBOT_MJCF))
     spec.attach(robot, prefix=ROBOT_PREFIX, frame=spec.worldbody.add_frame())
-    # ``trackcom`` keeps the camera's world offset from the robot as it is at qpos0 (robot at the origin,
-    # yaw 0), so the offset is written in the start heading's frame to look along the start heading
-    yaw = scenario.robot.start.yaw_rad
-    ox, oy, oz = _TRACKING_OFFSET_M
-    eye = np.asarray([math.cos(yaw) * ox - math.sin(yaw) * oy, math.sin(yaw) * ox + math.cos(yaw) * oy, oz])
+    eye, quat = _tracking_pose(scenario.robot.start.yaw_rad)
     spec.body(f"{ROBOT_PREFIX}base").add_camera(
-        name=TRACKING_CAMERA,
-        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-        pos=eye,
-        quat=_look_at_quat(eye, np.asarray([0.0, 0.0, 0.5])),
-        fovy=60.0,
+        name=TRACKING_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=eye, quat=quat, fovy=60.0
     )
+
+
+def _tracking_pose(start_yaw_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(pos [3], quat [4])`` of the tracking camera in the robot's base frame.
+
+    ``trackcom`` keeps the camera's world offset from the robot as it is at qpos0 (robot at the origin,
+    yaw 0), so the offset is written in the start heading's frame to look along the start heading.
+    """
+    c, s = math.cos(start_yaw_rad), math.sin(start_yaw_rad)
+    ox, oy, oz = _TRACKING_OFFSET_M
+    eye = np.asarray([c * ox - s * oy, s * ox + c * oy, oz])
+    return eye, _look_at_quat(eye, np.asarray([0.0, 0.0, 0.5]))
 
 
 def _add_people(spec: mujoco.MjSpec, people: People) -> list[list[tuple[mujoco.MjsBody, mujoco.MjsGeom]]]:
@@ -308,6 +325,7 @@ def _add_people(spec: mujoco.MjSpec, people: People) -> list[list[tuple[mujoco.M
                 name=name,
                 type=shape,
                 size=[float(radius), float(half), 0.0],
+                density=PERSON_DENSITY_KG_M3,
                 rgba=rgba,
                 contype=CONTYPE_HUMAN,
                 conaffinity=0,
@@ -322,9 +340,87 @@ def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str]) -> np
     return np.asarray([mujoco.mj_name2id(model, kind, n) for n in names], dtype=np.int64)
 
 
+class _Layout(NamedTuple):
+    """Where a compiled scene keeps the robot, the people, the static geoms and the cameras (see :class:`Scene`)."""
+
+    robot_body_id: int
+    robot_qpos_adr: np.ndarray
+    robot_qvel_adr: np.ndarray
+    robot_actuator_ids: np.ndarray
+    robot_geom_ids: np.ndarray
+    robot_sensor_site_id: int
+    person_mocap_ids: np.ndarray
+    person_geom_ids: np.ndarray
+    floor_geom_id: int
+    wall_geom_ids: np.ndarray
+    obstacle_geom_ids: np.ndarray
+    tracking_camera_id: int
+    topdown_camera_id: int
+
+
+@dataclass(eq=False)
+class _Compiled:
+    """A compiled model in the pool, with its data, its layout, and the scene using them (a dead reference: none)."""
+
+    structure: Hashable
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    layout: _Layout
+    user: weakref.ref[Scene]
+
+
+_POOL: list[_Compiled] = []  # least recently handed out first
+_POOL_LOCK = threading.Lock()
+
+
 def build_scene(scenario: Scenario, people: Sequence[ReplayedPerson] | People) -> Scene:
-    """Compile the scene of ``scenario`` with ``people`` and return it reset to time zero."""
+    """The scene of ``scenario`` with ``people``, reset to time zero.
+
+    A compiled model of the same structure (:func:`_structure`) whose scene is gone is taken from the pool of the
+    ``SCENE_POOL_SIZE`` latest ones, with this scenario's values written in (:func:`_write_values`); else the
+    scene is compiled and its model joins the pool. Either way the scene's model and data are its own.
+    """
     people = people if isinstance(people, People) else People(people)
+    structure = _structure(scenario, people)
+    with _POOL_LOCK:
+        compiled = _take_free(structure)
+        if compiled is not None:
+            _write_values(compiled, scenario, people)
+            scene = Scene(scenario, compiled.model, compiled.data, people, **compiled.layout._asdict())
+            compiled.user = weakref.ref(scene)
+    if compiled is None:
+        model, layout = _compile(scenario, people)
+        scene = Scene(scenario, model, mujoco.MjData(model), people, **layout._asdict())
+        with _POOL_LOCK:
+            _POOL.append(_Compiled(structure, scene.model, scene.data, layout, weakref.ref(scene)))
+            del _POOL[:-SCENE_POOL_SIZE]
+    scene.reset()
+    return scene
+
+
+def _structure(scenario: Scenario, people: People) -> Hashable:
+    """What a compiled scene's arrays are laid out by: the model name, the arena, the physics step and, per
+    person, the skeleton and which bones are spheres. Capsule sizes and the robot's start are values in them."""
+    return (
+        scenario.name,
+        scenario.arena,
+        scenario.physics_timestep_s,
+        tuple((person.skeleton, tuple(person.half_lengths_m <= 0.0)) for person in people.persons),
+    )
+
+
+def _take_free(structure: Hashable) -> _Compiled | None:
+    """The most recently used pooled model of ``structure`` that no scene uses, moved to the pool's end."""
+    for index in range(len(_POOL) - 1, -1, -1):
+        compiled = _POOL[index]
+        if compiled.structure == structure and compiled.user() is None:
+            _POOL.append(_POOL.pop(index))
+            return compiled
+    return None
+
+
+def _compile(scenario: Scenario, people: People) -> tuple[mujoco.MjModel, _Layout]:
+    """Compile the scene of ``scenario`` with ``people``: its model and where everything is in it."""
     spec = mujoco.MjSpec()
     spec.modelname = scenario.name
     spec.option.timestep = scenario.physics_timestep_s
@@ -336,7 +432,6 @@ def build_scene(scenario: Scenario, people: Sequence[ReplayedPerson] | People) -
 
     robot_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{ROBOT_PREFIX}base")
     joints = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, [ROBOT_PREFIX + j for j in JOINTS])
-    qpos_adr = model.jnt_qposadr[joints].astype(np.int64)
     shape = people.bone_mask.shape
     mocap_ids, geom_ids = np.full(shape, -1, dtype=np.int64), np.full(shape, -1, dtype=np.int64)
     for p, row in enumerate(added):
@@ -344,13 +439,9 @@ def build_scene(scenario: Scenario, people: Sequence[ReplayedPerson] | People) -
             mocap_ids[p, b] = model.body_mocapid[body.id]
             geom_ids[p, b] = geom.id
     geom_names = [model.geom(g).name for g in range(model.ngeom)]
-    scene = Scene(
-        scenario=scenario,
-        model=model,
-        data=mujoco.MjData(model),
-        people=people,
+    layout = _Layout(
         robot_body_id=robot_body,
-        robot_qpos_adr=qpos_adr,
+        robot_qpos_adr=model.jnt_qposadr[joints].astype(np.int64),
         robot_qvel_adr=model.jnt_dofadr[joints].astype(np.int64),
         robot_actuator_ids=_ids(model, mujoco.mjtObj.mjOBJ_ACTUATOR, [ROBOT_PREFIX + a for a in ACTUATORS]),
         robot_geom_ids=np.flatnonzero(model.geom_bodyid == robot_body),
@@ -365,5 +456,90 @@ def build_scene(scenario: Scenario, people: Sequence[ReplayedPerson] | People) -
         tracking_camera_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, TRACKING_CAMERA),
         topdown_camera_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, TOPDOWN_CAMERA),
     )
-    scene.reset()
-    return scene
+    return model, layout
+
+
+def _write_values(compiled: _Compiled, scenario: Scenario, people: People) -> None:
+    """Write into a pooled model what differs between scenes of one structure, as the compiler computes it.
+
+    That is each capsule's size, bounding sphere and box (collision detection reads them; written here, not left
+    to ``mj_setConst``, which derives them from the size in some MuJoCo releases only), the mass and inertia of
+    its mocap body, the tracking camera's pose, then what MuJoCo derives from them: ``mj_setConst`` (camera
+    offsets, subtree masses) and the model statistics (:func:`_set_statistic`).
+    """
+    model, data, layout = compiled.model, compiled.data, compiled.layout
+    mask = people.bone_mask
+    geoms = layout.person_geom_ids[mask]
+    bodies = model.geom_bodyid[geoms]
+    radius, half = people.radii_m[mask], people.half_lengths_m[mask]
+    zero = np.zeros_like(radius)
+    model.geom_size[geoms] = np.column_stack([radius, half, zero])
+    model.geom_rbound[geoms] = radius + half  # a sphere's half length is 0
+    model.geom_aabb[geoms] = np.column_stack([zero, zero, zero, radius, radius, radius + half])
+    model.bvh_aabb[model.body_bvhadr[bodies]] = model.geom_aabb[geoms]  # one geom per body: the box is its box
+    model.body_mass[bodies], model.body_inertia[bodies] = _capsule_inertia(radius, half)
+    eye, quat = _tracking_pose(scenario.robot.start.yaw_rad)
+    model.cam_pos[layout.tracking_camera_id] = eye
+    mujoco.mju_normalize4(quat)  # as the compiler does
+    model.cam_quat[layout.tracking_camera_id] = quat
+    mujoco.mj_resetData(model, data)  # the constants are taken at qpos0, people at their mocap home
+    mujoco.mj_setConst(model, data)
+    _set_statistic(model, data)
+
+
+def _capsule_inertia(radius: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(mass [N], inertia [N, 3])`` of solid capsules (spheres where ``half`` is 0) about their centres, in
+    their frames, as MuJoCo's compiler computes them (the same operations in the same order)."""
+    height = 2 * half
+    sphere = half <= 0.0
+    volume = np.where(
+        sphere,
+        4 * math.pi * radius * radius * radius / 3,
+        math.pi * (radius * radius * height + 4 * radius * radius * radius / 3),
+    )
+    mass = PERSON_DENSITY_KG_M3 * volume
+    cap_mass = mass * 4 * radius / (4 * radius + 3 * height)  # the two half spheres
+    tube_mass = mass - cap_mass
+    cap_inertia = 2 * cap_mass * radius * radius / 5
+    across = tube_mass * (3 * radius * radius + height * height) / 12
+    across += cap_inertia + cap_mass * height * (3 * radius + 2 * height) / 8  # the caps about the centre
+    along = tube_mass * radius * radius / 2 + cap_inertia
+    ball = 2 * mass * radius * radius / 5
+    inertia = np.where(sphere[:, None], ball[:, None], np.column_stack([across, across, along]))
+    return mass, inertia
+
+
+def _set_statistic(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """``model.stat`` (the bounding box's centre and extent, mean body size and mass) as the compiler computes it
+    at qpos0: ``mj_setConst`` leaves it alone, and rendering scales its clipping planes and markers by it.
+    ``data`` must be reset (qpos0, people at their mocap home); the scene has no height fields or flexes."""
+    mujoco.mj_kinematics(model, data)
+    bound = model.geom_rbound.copy()
+    planes = (bound <= 0.0) & (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    plane_size = np.maximum(model.geom_size[:, 0], model.geom_size[:, 1])
+    bound[planes] = np.where(plane_size[planes] != 0.0, plane_size[planes] * 0.1, 0.01)
+    points = np.concatenate([data.xpos[1:], data.xipos[1:], data.xanchor, data.site_xpos])
+    low = np.minimum(points.min(axis=0), (data.geom_xpos - bound[:, None]).min(axis=0))
+    high = np.maximum(points.max(axis=0), (data.geom_xpos + bound[:, None]).max(axis=0))
+    model.stat.center[:] = (low + high) * 0.5
+    extent = max(1e-5, float((high - low).max()))
+    # a body's size: its farthest joint anchor (for it and its parent) or geom surface from its centre of mass
+    size = np.zeros(model.nbody)
+    joint_bodies = model.jnt_bodyid
+    for owner in (joint_bodies, model.body_parentid[joint_bodies]):
+        np.maximum.at(size, owner, _distance(data.xipos[owner], data.xanchor))
+    size[0] = 0.0
+    solid = np.flatnonzero((model.geom_rbound > 0.0) & (model.geom_bodyid > 0))
+    owner = model.geom_bodyid[solid]
+    np.maximum.at(size, owner, model.geom_rbound[solid] + _distance(data.xipos[owner], data.geom_xpos[solid]))
+    bodies = model.nbody - 1
+    meansize = float(np.cumsum(np.maximum(size[1:], 1e-5) / bodies)[-1])  # summed in order, as MuJoCo does
+    model.stat.meansize = meansize
+    model.stat.extent = max(extent, 2 * meansize)
+    model.stat.meanmass = float(np.cumsum(model.body_mass[1:])[-1] / bodies)
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``[N]`` Euclidean distances between rows of ``a`` and ``b`` (``[N, 3]``), summed x, y, z as MuJoCo does."""
+    d = a - b
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
