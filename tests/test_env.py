@@ -157,6 +157,32 @@ def test_info_future_is_the_people_s_true_motion() -> None:
     np.testing.assert_allclose(infos[0]["future_times_s"][:3], infos[0]["time_s"] + np.array([0.1, 0.2, 0.3]))
 
 
+def test_people_sampled_once_per_step_are_posed_as_sampled_one_time_at_a_time() -> None:
+    """A step samples its capture, end and future times together; the capsules, the truth in ``info`` and the
+    batched capsule poses must equal those of sampling each time alone."""
+    env = gym.make("uptor_sim/HumanNav-v0").unwrapped  # random scenarios: looping, holding and many people
+    env.reset(seed=4)
+    scene, people = env._scene, env._people
+    for _ in range(40):
+        *_, info = env.step(np.array([0.4, 0.1], dtype=np.float32))
+        posed = scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()
+        joints, active = people.state_at(info["time_s"])
+        np.testing.assert_array_equal(info["people_keypoints"][: people.num_people], joints)
+        scene.set_people(info["time_s"])  # what posing this time alone writes
+        np.testing.assert_array_equal(scene.data.mocap_pos, posed[0])
+        np.testing.assert_array_equal(scene.data.mocap_quat, posed[1])
+    times = info["time_s"] + np.array([0.0, 0.05, 0.3])
+    batch_joints, batch_active = people.states_at(times)
+    batch_pos, batch_quat = people.bone_poses(batch_joints)
+    for k, t_s in enumerate(times):
+        joints, active = people.state_at(t_s)
+        np.testing.assert_array_equal(batch_joints[k], joints)
+        np.testing.assert_array_equal(batch_active[k], active)
+        pos, quat = people.bone_poses(joints)
+        np.testing.assert_array_equal(batch_pos[k], pos)
+        np.testing.assert_array_equal(batch_quat[k], quat)
+
+
 # --- reward and termination -------------------------------------------------------------------------
 
 

@@ -56,17 +56,17 @@ def _check_count(name: str, value: object) -> None:
         raise ConfigError(f"{name}: expected a whole number >= 1, found {value!r}")
 
 
-def _command(action: object) -> np.ndarray:
-    """The action as a float64 ``[2]`` vector; any other shape, a non-real dtype or a non-finite value is refused."""
+def _command(action: object) -> tuple[float, float]:
+    """The action as ``(v, omega)`` floats; any other shape, a non-real dtype or a non-finite value is refused."""
     array = np.asarray(action)
     if array.shape != (2,):
         raise ActionError(f"action: expected shape (2,) (v, omega in [-1, 1]), found shape {array.shape}")
     if array.dtype.kind not in "fiu":  # bool, complex, strings and objects are not commands
         raise ActionError(f"action: expected real numbers, found dtype {array.dtype}")
-    command = array.astype(np.float64)
-    if not np.isfinite(command).all():
-        raise ActionError(f"action: expected finite values, found {command.tolist()}")
-    return command
+    v, omega = (float(value) for value in array.tolist())
+    if not (math.isfinite(v) and math.isfinite(omega)):
+        raise ActionError(f"action: expected finite values, found {[v, omega]}")
+    return v, omega
 
 
 class RewardConfig(BaseModel):
@@ -289,8 +289,11 @@ class HumanNavEnv(gym.Env):
         self._human_contact = np.zeros(count, dtype=bool)
         self._static_contact = False
         self._future_steps = round(self.info_future_s / self._dt_s)
+        self._future_offsets_s = np.arange(1, self._future_steps + 1) * self._dt_s
         self._future: np.ndarray | None = None
         self._future_step = -1
+        self._prefetched: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._prefetched_poses: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     # --- Gymnasium API ---------------------------------------------------------------------------------
 
@@ -312,10 +315,10 @@ class HumanNavEnv(gym.Env):
         return self._observation(), self._info(self._clearance(), dict.fromkeys(_REWARD_TERMS, 0.0))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        command = _command(action)
+        v, omega = _command(action)
         limits = self._scenario.robot
-        v_mps = command[0] * (limits.max_speed_mps if command[0] >= 0.0 else limits.max_reverse_speed_mps)
-        self._robot.apply_command(v_mps, command[1] * limits.max_angular_speed_radps, self._dt_s)
+        v_mps = v * (limits.max_speed_mps if v >= 0.0 else limits.max_reverse_speed_mps)
+        self._robot.apply_command(v_mps, omega * limits.max_angular_speed_radps, self._dt_s)
         self._human_contact[:] = False
         self._static_contact = False
         self._steps += 1
@@ -346,6 +349,7 @@ class HumanNavEnv(gym.Env):
 
     def _advance(self, end_s: float) -> None:
         """Step physics to ``end_s``, posing people and taking sensor frames at their capture times."""
+        self._prefetch_people(end_s)
         while True:
             capture_s = self._sensor.next_capture_s
             target_s = min(capture_s, end_s)
@@ -361,9 +365,30 @@ class HumanNavEnv(gym.Env):
         if self._posed_s != end_s:
             self._pose_people(end_s)
 
+    def _prefetch_people(self, end_s: float) -> None:
+        """Sample people once for the times this step is known to need: the next capture if it falls inside the
+        step, the step's end (both posed), and the end of the info's future window (one pass instead of three)."""
+        capture_s = self._sensor.next_capture_s
+        posed = [capture_s, end_s] if capture_s < end_s else [end_s]
+        future = [end_s + self._future_steps * self._dt_s] if self._future_steps else []
+        joints, active = self._people.states_at(np.asarray(posed + future))
+        pos, quat = self._people.bone_poses(joints[: len(posed)])
+        self._prefetched = {t: (joints[i], active[i]) for i, t in enumerate(posed + future)}
+        self._prefetched_poses = {t: (pos[i], quat[i]) for i, t in enumerate(posed)}
+
+    def _state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(joints [P, J, 3], active [P])`` at ``t_s``, prefetched where this step sampled it."""
+        hit = self._prefetched.get(t_s)
+        return self._people.state_at(t_s) if hit is None else hit
+
     def _pose_people(self, t_s: float) -> None:
         """Put every person's capsules at their pose at ``t_s`` and keep the joints for the sensor and info."""
-        self._joints, self._active = self._scene.set_people(t_s)
+        poses = self._prefetched_poses.get(t_s)
+        if poses is None:
+            self._joints, self._active = self._scene.set_people(t_s)
+        else:
+            self._joints, self._active = self._prefetched[t_s]
+            self._scene.place_people(*poses, self._active)
         self._posed_s = t_s
 
     def _physics(self, steps: int) -> None:
@@ -383,7 +408,7 @@ class HumanNavEnv(gym.Env):
         while self._sensor.next_capture_s <= self._time_s + _TIME_EPS_S:
             capture_s = self._sensor.next_capture_s
             posed = capture_s == self._posed_s
-            joints, active = (self._joints, self._active) if posed else self._people.state_at(capture_s)
+            joints, active = (self._joints, self._active) if posed else self._state_at(capture_s)
             if self._sensor_index is not None:
                 joints = joints.reshape(-1, 3)[self._sensor_index]
             pose = self._robot.pose
@@ -462,13 +487,11 @@ class HumanNavEnv(gym.Env):
     def _info(self, clearance: np.ndarray, terms: dict[str, float]) -> dict[str, Any]:
         """Ground truth for evaluation and oracle predictors; per-person arrays padded to ``people_capacity``."""
         count, rows = self._people.num_people, self._capacity
-        flat = self._joints.reshape(-1, 3)
-        steps = self._future_steps
         future = self._future_window()
         if self._all_nav17:
             truth, future_nav17 = self._joints, future
         else:
-            truth = flat[self._to_nav17]
+            truth = self._joints.reshape(-1, 3)[self._to_nav17]
             future_nav17 = np.take_along_axis(future, self._nav17_local[:, None, :, None], axis=2)
         goal = self._scenario.robot
         return {
@@ -481,7 +504,7 @@ class HumanNavEnv(gym.Env):
             "people_active": _padded(self._active, rows, False),
             "people_keypoints": _padded(truth, rows, 0.0),
             "people_future": _padded(future_nav17, rows, 0.0),
-            "future_times_s": self._time_s + np.arange(1, steps + 1) * self._dt_s,
+            "future_times_s": self._time_s + self._future_offsets_s,
             "people_track_ids": _padded(self._history.track_ids, rows, -1),
             "clearance_m": _padded(clearance, rows, np.inf),
             "min_clearance_m": float(clearance.min(initial=np.inf)),
@@ -497,7 +520,7 @@ class HumanNavEnv(gym.Env):
             self._future = self._people.future(self._time_s, self._future_steps * self._dt_s, 1.0 / self._dt_s)
         elif self._future_steps:
             self._future[:, :-1] = self._future[:, 1:]
-            self._future[:, -1] = self._people.state_at(self._time_s + self._future_steps * self._dt_s)[0]
+            self._future[:, -1] = self._state_at(self._time_s + self._future_steps * self._dt_s)[0]
         self._future_step = self._steps
         return self._future
 
@@ -613,16 +636,18 @@ def _nearest_tracks(
     keypoints: np.ndarray, joint_valid: np.ndarray, frame_valid: np.ndarray, robot_xy_m: np.ndarray
 ) -> np.ndarray:
     """Indices of the people seen in the history window, nearest to the robot first (by their latest view)."""
-    seen = frame_valid.any(axis=0)
-    if not seen.any():
+    seen = np.logical_or.reduce(frame_valid, axis=0)
+    count = int(np.count_nonzero(seen))
+    if count == 0:
         return np.zeros(0, dtype=np.int64)
+    latest = frame_valid.shape[0] - 1 - frame_valid[::-1].argmax(axis=0)
     people = np.arange(frame_valid.shape[1])
-    latest = frame_valid.shape[0] - 1 - np.argmax(frame_valid[::-1], axis=0)
     joints, valid = keypoints[latest, people, :, :2], joint_valid[latest, people]
-    centre = (joints * valid[..., None]).sum(axis=1) / np.maximum(valid.sum(axis=1), 1)[:, None]
-    distance = np.where(seen, np.hypot(*(centre - robot_xy_m).T), np.inf)
-    order = np.argsort(distance, kind="stable")
-    return order[: int(seen.sum())]
+    total = np.add.reduce(joints * valid[..., None], axis=1)
+    centre = total / np.maximum(np.add.reduce(valid, axis=1), 1)[:, None]
+    offset = centre - robot_xy_m
+    distance = np.where(seen, np.hypot(offset[:, 0], offset[:, 1]), np.inf)
+    return distance.argsort(kind="stable")[:count]
 
 
 def _padded(values: np.ndarray, rows: int, fill: float | bool | int) -> np.ndarray:

@@ -622,29 +622,36 @@ class People:
         """``[P]`` bool: which people are in the scene at ``t_s``."""
         return self._tracks.at(t_s)[1]
 
+    def states_at(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(joints [N, P, J, 3] float32, active [N, P] bool)`` at sim times ``times_s [N]``, in one pass."""
+        joints, active = self._tracks.sample(np.asarray(times_s, dtype=np.float64))
+        return np.ascontiguousarray(joints.transpose(1, 0, 2, 3)), np.ascontiguousarray(active.T)
+
     def future(self, t_s: float, horizon_s: float, rate_hz: float) -> np.ndarray:
         """``[P, T, J, 3]`` true joint positions at ``t_s + k / rate_hz``, ``k = 1 .. round(horizon_s * rate_hz)``."""
         steps = np.arange(1, round(horizon_s * rate_hz) + 1, dtype=np.float64)
         return self._tracks.sample(t_s + steps / rate_hz)[0]
 
     def bone_poses(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(pos [P, B, 3], quat [P, B, 4])`` of a capsule between each bone's parent and child joints.
+        """``(pos [..., P, B, 3], quat [..., P, B, 4])`` of a capsule between each bone's parent and child joints
+        (``joints [..., P, J, 3]``: one pose, or several times at once).
 
         ``pos`` is the bone's midpoint; ``quat`` (w, x, y, z) rotates +z onto the bone's axis, taken
         in its upward sense (a capsule is the same end for end), which keeps the rotation well away
         from the half turn that a bone along -z would otherwise need; a zero-length bone gets the identity.
         """
-        flat = joints.reshape(-1, 3)
-        parent, child = flat[self._parents], flat[self._children]
+        lead = joints.shape[:-3]
+        flat = joints.reshape(*lead, -1, 3)
+        parent, child = flat[..., self._parents, :], flat[..., self._children, :]
         pos = np.add(parent, child, dtype=np.float64)
         pos *= 0.5
         axis = np.subtract(child, parent, dtype=np.float64)
-        axis *= np.copysign(1.0, axis[:, 2:])
+        axis *= np.copysign(1.0, axis[..., 2:])
         # the half-way quaternion (|a| + a.z, z x a) = (|a| + az, -ay, ax, 0), normalised; az >= 0 keeps w >= |a|
-        quat = np.zeros((len(axis), 4))
-        quat[:, 0] = np.sqrt(np.einsum("ij,ij->i", axis, axis)) + axis[:, 2] + 1e-12
-        quat[:, 1] = -axis[:, 1]
-        quat[:, 2] = axis[:, 0]
-        quat /= np.sqrt(np.einsum("ij,ij->i", quat, quat))[:, None]
-        shape = self.bones.shape[:2]
+        quat = np.zeros((*axis.shape[:-1], 4))
+        quat[..., 0] = np.sqrt(np.einsum("...k,...k->...", axis, axis)) + axis[..., 2] + 1e-12
+        quat[..., 1] = -axis[..., 1]
+        quat[..., 2] = axis[..., 0]
+        quat /= np.sqrt(np.einsum("...k,...k->...", quat, quat))[..., None]
+        shape = (*lead, *self.bones.shape[:2])
         return pos.reshape(*shape, 3), quat.reshape(*shape, 4)

@@ -92,8 +92,8 @@ class Robot:
         self.scene = scene
         self.config = scene.scenario.robot
         self.controller = DiffDriveController.from_config(self.config)
-        self._qpos = scene.robot_qpos_adr
-        self._qvel = scene.robot_qvel_adr
+        self._qpos = _as_slice(scene.robot_qpos_adr)
+        self._qvel = _as_slice(scene.robot_qvel_adr)
         self._ctrl = scene.robot_actuator_ids
 
     def reset(self, pose: Pose2D | None = None) -> None:
@@ -108,18 +108,26 @@ class Robot:
     @property
     def pose(self) -> np.ndarray:
         """``[3]`` (x m, y m, yaw rad in [-pi, pi)) in the world frame."""
-        x, y, yaw = self.scene.data.qpos[self._qpos]
-        return np.asarray([x, y, (yaw + math.pi) % math.tau - math.pi])
+        pose = self.scene.data.qpos[self._qpos].copy()
+        pose[2] = (pose[2] + math.pi) % math.tau - math.pi
+        return pose
 
     @property
     def velocity(self) -> np.ndarray:
         """``[2]`` (v m/s along the heading, omega rad/s) measured from the joint velocities."""
-        vx, vy, omega = self.scene.data.qvel[self._qvel]
-        yaw = self.scene.data.qpos[self._qpos[2]]
-        return np.asarray([math.cos(yaw) * vx + math.sin(yaw) * vy, omega])
+        vx, vy, omega = self.scene.data.qvel[self._qvel].tolist()
+        yaw = float(self.scene.data.qpos[self._qpos][2])
+        return np.array([math.cos(yaw) * vx + math.sin(yaw) * vy, omega])
 
     def apply_command(self, v_mps: float, omega_radps: float, dt_s: float) -> tuple[float, float]:
         """Limit the command (see :class:`DiffDriveController`) and set the actuators; returns what was applied."""
         v, omega = self.controller.limit(v_mps, omega_radps, dt_s)
         self.scene.data.ctrl[self._ctrl] = (v, 0.0, omega)
         return v, omega
+
+
+def _as_slice(addresses: np.ndarray) -> slice | np.ndarray:
+    """Consecutive addresses (the robot's x, y, yaw joints) as a slice, which reads without a gather."""
+    first = int(addresses[0])
+    consecutive = np.array_equal(addresses, np.arange(first, first + len(addresses)))
+    return slice(first, first + len(addresses)) if consecutive else addresses

@@ -153,12 +153,17 @@ class Scene:
     def set_people(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Pose every person's capsules for sim time ``t_s``; returns ``(joints [P, J, 3], active [P])``."""
         joints, active = self.people.state_at(t_s)
-        pos, quat = self.people.bone_poses(joints)
+        self.place_people(*self.people.bone_poses(joints), active)
+        return joints, active
+
+    def place_people(self, pos: np.ndarray, quat: np.ndarray, active: np.ndarray) -> None:
+        """Put the capsules at ``pos [P, B, 3]`` and ``quat [P, B, 4]`` (from ``People.bone_poses``); people not
+        ``active [P]`` wait out of sight below the floor."""
         if not active.all():
+            pos = pos.copy()
             pos[~active] = HIDDEN_POS_M
         self.data.mocap_pos[self._mocap_rows] = pos.reshape(-1, 3)[self._bone_rows]
         self.data.mocap_quat[self._mocap_rows] = quat.reshape(-1, 4)[self._bone_rows]
-        return joints, active
 
     def robot_contacts(self) -> RobotContacts:
         """The people's bones and the static geoms in contact with any robot geom, from ``data.contact``."""

@@ -213,15 +213,13 @@ class SensorFrame:
 
 def sensor_pose(mount: SensorMount, robot_xy_m: np.ndarray, robot_yaw_rad: float) -> tuple[np.ndarray, float]:
     """World position ``[3]`` and viewing yaw (rad) of a sensor on a robot at ``robot_xy_m`` heading ``yaw``."""
-    c, s = np.cos(robot_yaw_rad), np.sin(robot_yaw_rad)
+    yaw = float(robot_yaw_rad)
+    c, s = math.cos(yaw), math.sin(yaw)
+    x, y = float(robot_xy_m[0]), float(robot_xy_m[1])
     origin = np.array(
-        [
-            robot_xy_m[0] + c * mount.forward_m - s * mount.lateral_m,
-            robot_xy_m[1] + s * mount.forward_m + c * mount.lateral_m,
-            mount.height_m,
-        ]
+        [x + c * mount.forward_m - s * mount.lateral_m, y + s * mount.forward_m + c * mount.lateral_m, mount.height_m]
     )
-    return origin, float(robot_yaw_rad + np.deg2rad(mount.yaw_deg))
+    return origin, yaw + math.radians(mount.yaw_deg)
 
 
 class RayOccluder:
@@ -252,30 +250,37 @@ class RayOccluder:
 
     def occluded(self, origin_m: np.ndarray, targets_m: np.ndarray, candidates: np.ndarray) -> np.ndarray:
         """``[P, J]`` bool: which candidate joints (``targets_m [P, J, 3]``) are hidden from ``origin_m``."""
+        offsets = np.asarray(targets_m, dtype=np.float64) - origin_m
+        return self.occluded_offsets(origin_m, offsets, np.sqrt(np.einsum("pjk,pjk->pj", offsets, offsets)), candidates)
+
+    def occluded_offsets(
+        self, origin_m: np.ndarray, offsets_m: np.ndarray, distances_m: np.ndarray, candidates: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`occluded` from the targets' offsets ``[P, J, 3]`` and distances ``[P, J]`` from ``origin_m``
+        (the sensor has them already)."""
         hidden = np.zeros(candidates.shape, dtype=bool)
-        people = np.flatnonzero(candidates.any(axis=1))
+        people = np.flatnonzero(np.logical_or.reduce(candidates, axis=1))
         if people.size == 0:
             return hidden
         joints = candidates.shape[1]
-        offsets = targets_m[people] - origin_m
-        distances = np.sqrt(np.einsum("pjk,pjk->pj", offsets, offsets))
-        directions = np.ascontiguousarray((offsets / np.maximum(distances, 1e-9)[..., None]).reshape(people.size, -1))
-        cutoffs = distances.max(axis=1).tolist()
+        distances = distances_m[people]
+        directions = offsets_m[people] / np.maximum(distances, 1e-9)[..., None]
+        cutoffs = np.maximum.reduce(distances, axis=1).tolist()
         origin = np.ascontiguousarray(origin_m, dtype=np.float64)
-        geom_id = np.empty(joints, dtype=np.int32)
-        hit_m = np.empty(joints, dtype=np.float64)
+        geom_id = np.empty((people.size, joints), dtype=np.int32)
+        hit_m = np.empty((people.size, joints), dtype=np.float64)
         group = self._geom_group
         for row, person in enumerate(people.tolist()):
             own = self._person_geoms[person]
             group[own] = self._hidden_group
             try:
                 mujoco.mj_multiRay(
-                    self._model, self._data, origin, directions[row], self._groups, True, -1, geom_id, hit_m,
-                    None, joints, cutoffs[row],
+                    self._model, self._data, origin, directions[row].ravel(), self._groups, True, -1, geom_id[row],
+                    hit_m[row], None, joints, cutoffs[row],
                 )  # fmt: skip
             finally:
                 group[own] = self._person_groups[person]
-            hidden[person] = (geom_id >= 0) & (hit_m < distances[row])
+        hidden[people] = (geom_id >= 0) & (hit_m < distances)
         return hidden & candidates
 
 
@@ -346,7 +351,7 @@ class KeypointSensor:
         if joint_mask is not None:
             visible &= joint_mask
         if cfg.occlusion and visible.any():
-            visible &= ~self._occluder.occluded(origin_m, truth, visible)
+            visible &= ~self._occluder.occluded_offsets(origin_m, offset_m, distance_m, visible)
         visible &= dropout_draw >= cfg.joint_dropout
         detected = (visible.sum(axis=1) >= cfg.min_visible_joints) & (not self._dropping)
         joint_valid = visible & detected[:, None]
@@ -377,7 +382,7 @@ class KeypointSensor:
 
     def _in_view(self, offset_m: np.ndarray, distance_m: np.ndarray, active: np.ndarray, yaw_rad: float) -> np.ndarray:
         """``[P, J]`` bool: joints of active people inside the field of view and range (offsets from the sensor)."""
-        dx, dy, dz = np.moveaxis(offset_m, -1, 0)
+        dx, dy, dz = offset_m[..., 0], offset_m[..., 1], offset_m[..., 2]
         horizontal_m = np.hypot(dx, dy)
         visible = distance_m <= self.config.range_m
         visible &= dx * math.cos(yaw_rad) + dy * math.sin(yaw_rad) >= self._cos_half_fov * horizontal_m
@@ -417,6 +422,7 @@ class SensorHistory:
         self._time_s = np.zeros(length, dtype=np.float64)
         self._filled = np.zeros(length, dtype=bool)
         self._period_s = float(period_s)
+        self._orders = (np.arange(length) + np.arange(length)[:, None]) % length  # row h: oldest first from head h
         self.clear(start_s)
 
     def clear(self, start_s: float = 0.0) -> None:
@@ -442,7 +448,7 @@ class SensorHistory:
 
     def window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Oldest first: keypoints [H,P,J,3], joint_valid [H,P,J], frame_valid [H,P], time_s [H], filled [H]."""
-        order = (self._head + np.arange(self.length)) % self.length
+        order = self._orders[self._head]
         return (
             self._keypoints[order],
             self._joint_valid[order],
