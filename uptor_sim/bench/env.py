@@ -126,8 +126,9 @@ def median_interval(values: list[float], seed: int = 0, n_boot: int = 2000) -> d
     return {"median": float(np.median(array)), "ci95": [float(low), float(high)], "n": int(array.size)}
 
 
-def _vector_steps_per_s(backend: str, workers: int, rounds: int, warmup_rounds: int, seed: int) -> float:
-    """Env steps/s of ``workers`` worker processes of the default random scenario, after ``warmup_rounds``."""
+def _vector_steps_per_s(backend: str, workers: int, rounds: int, warmup_resets: int, seed: int) -> float:
+    """Env steps/s of ``workers`` worker processes of the default random scenario, timed over ``rounds`` rounds
+    after ``warmup_resets`` resets of every worker (and as many rounds again)."""
     import gymnasium as gym
 
     rng = np.random.default_rng(seed)
@@ -136,22 +137,23 @@ def _vector_steps_per_s(backend: str, workers: int, rounds: int, warmup_rounds: 
 
         vector = SubprocVecEnv([_random_env] * workers)
         vector.seed(seed)
-        goals = vector.reset()["goal"]
 
-        def step(actions: np.ndarray) -> np.ndarray:
-            return vector.step(actions)[0]["goal"]
+        def reset() -> np.ndarray:
+            return vector.reset()["goal"]
     else:
         vector = gym.make_vec("uptor_sim/HumanNav-v0", num_envs=workers, vectorization_mode="async")
-        goals = vector.reset(seed=seed)[0]["goal"]
+        vector.reset(seed=seed)
 
-        def step(actions: np.ndarray) -> np.ndarray:
-            return vector.step(actions)[0]["goal"]
+        def reset() -> np.ndarray:
+            return vector.reset()[0]["goal"]
 
     try:
-        for round_index in range(warmup_rounds + rounds):
-            if round_index == warmup_rounds:
+        for _ in range(warmup_resets + 1):
+            goals = reset()
+        for round_index in range(warmup_resets + rounds):
+            if round_index == warmup_resets:
                 start = time.perf_counter()
-            goals = step(np.stack([_noisy_toward_goal({"goal": goal}, rng) for goal in goals]))
+            goals = vector.step(np.stack([_noisy_toward_goal({"goal": goal}, rng) for goal in goals]))[0]["goal"]
         return rounds * workers / (time.perf_counter() - start)
     finally:
         vector.close()
@@ -173,12 +175,14 @@ def vector_backends() -> tuple[str, ...]:
     return ("gymnasium-async", "sb3-subproc") if importlib.util.find_spec("stable_baselines3") else ("gymnasium-async",)
 
 
-def bench_random(steps: int, seed: int, workers: int = 2, warmup_resets: int = 20, segments: int = 5) -> dict[str, Any]:
+def bench_random(
+    steps: int, seed: int, workers: int = 2, warmup_resets: int = 200, segments: int = 5
+) -> dict[str, Any]:
     """The default random scenario (a new one at every reset, as training sees it): reset time, steps/s with
     resets in one process, and steps/s of 1 and ``workers`` worker processes of each vectorised env.
 
     The process first does ``warmup_resets`` resets (a training process is past them in its first seconds:
-    they load clips and compile the pooled scenes), as do the workers (``warmup_resets`` rounds); the first,
+    they load clips and compile the pooled scenes), as does every worker; the first,
     cold reset is reported apart. Steps/s are measured over ``segments`` equal stretches and given as mean
     and 95 % interval; wall and process CPU time are both reported, with the 1-minute load average at the start.
     """
@@ -243,7 +247,7 @@ def _scaled(summary: dict[str, Any], factor: float) -> dict[str, Any]:
     }
 
 
-def run_bench(steps: int, seed: int, warmup_resets: int = 20) -> dict[str, Any]:
+def run_bench(steps: int, seed: int, warmup_resets: int = 200) -> dict[str, Any]:
     """The env benchmark as one JSON-ready report: a warm-up, then ``steps`` timed steps per people count."""
     bench_one(1, 50, seed)  # warm up: imports, clip loading, first compile
     results = [bench_one(count, steps, seed) for count in BENCH_PEOPLE]

@@ -33,8 +33,8 @@ def register(commands: Any, bench: Any) -> None:
     env.add_argument(
         "--warmup",
         type=non_negative_int,
-        default=20,
-        help="resets (and worker rounds) before the random-scenario timing",
+        default=200,
+        help="resets of the process and of every worker before the random-scenario timing",
     )
     env.set_defaults(func=_bench_env)
 
