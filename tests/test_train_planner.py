@@ -19,16 +19,15 @@ from uptor_sim.rl.train import TrainConfig, train_planner
 
 pytestmark = [pytest.mark.data, pytest.mark.slow]
 
-TINY = {"rollout_steps": 128, "eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128}
-
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short run a fresh clone trains: 4096 steps in 2 env processes."""
     out = tmp_path_factory.mktemp("planner") / "ppo-tiny"
     code = main(
-        ["train-planner", "--timesteps", "256", "--envs", "2", "--out", str(out), "--seed", "3",
-         "--joints", "pelvis,head", "--people", "2", "--frames", "2", "--rollout-steps", "128",
-         "--eval-every", "128", "--eval-episodes", "1", "--checkpoint-every", "128"]
+        ["train-planner", "--timesteps", "4096", "--envs", "2", "--out", str(out), "--seed", "3",
+         "--joints", "pelvis,head", "--people", "2", "--frames", "2",
+         "--eval-every", "2048", "--eval-episodes", "1", "--checkpoint-every", "2048"]
     )  # fmt: skip
     assert code == 0
     return out
@@ -36,20 +35,20 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_a_run_writes_policy_card_logs_checkpoints_and_curve(trained: Path) -> None:
     metadata = read_metadata(trained / "policy.zip")
-    assert metadata["algo"] == "ppo" and metadata["timesteps"] == 256 and metadata["seed"] == 3
+    assert metadata["algo"] == "ppo" and metadata["timesteps"] == 4096 and metadata["seed"] == 3
     assert metadata["encoder"]["joints"] == ["pelvis", "head"] and metadata["encoder"]["forecast"] is None
-    assert "train-planner --algo ppo --timesteps 256 --envs 2" in metadata["command"]
+    assert "train-planner --algo ppo --timesteps 4096 --envs 2" in metadata["command"]
     card = (trained / "card.md").read_text()
-    assert "Env steps: 256 of 256" in card and "learning_curve.png" in card
+    assert "Env steps: 4096 of 4096" in card and "learning_curve.png" in card
     assert (trained / "learning_curve.png").stat().st_size > 1000
     rows = (trained / "eval.csv").read_text().splitlines()
     assert rows[0].startswith("timesteps,wall_s,episodes,goal_rate") and [r.split(",")[0] for r in rows[1:]] == [
-        "128",
-        "256",
+        "2048",
+        "4096",
     ]
     assert (trained / "logs" / "from-0" / "progress.csv").is_file()
-    assert sorted(p.name for p in (trained / "checkpoints").glob("*.zip")) == ["step-128.zip", "step-256.zip"]
-    assert load_policy(trained / "checkpoints" / "step-128.zip").metadata["timesteps"] == 128
+    assert sorted(p.name for p in (trained / "checkpoints").glob("*.zip")) == ["step-2048.zip", "step-4096.zip"]
+    assert load_policy(trained / "checkpoints" / "step-2048.zip").metadata["timesteps"] == 2048
 
 
 def test_resume_continues_from_the_latest_checkpoint_with_the_same_settings(trained: Path) -> None:
@@ -58,10 +57,10 @@ def test_resume_continues_from_the_latest_checkpoint_with_the_same_settings(trai
         train_planner(stored, trained, progress=False)
     with pytest.raises(UptorSimError, match="different settings \\(seed\\)"):
         train_planner(stored.model_copy(update={"seed": 4}), trained, resume=True, progress=False)
-    policy = train_planner(stored.model_copy(update={"timesteps": 384}), trained, resume=True, progress=False)
-    assert read_metadata(policy)["timesteps"] == 384
-    assert (trained / "logs" / "from-256" / "progress.csv").is_file()
-    assert (trained / "eval.csv").read_text().splitlines()[-1].startswith("384,")
+    policy = train_planner(stored.model_copy(update={"timesteps": 5120}), trained, resume=True, progress=False)
+    assert read_metadata(policy)["timesteps"] == 5120
+    assert (trained / "logs" / "from-4096" / "progress.csv").is_file()
+    assert (trained / "eval.csv").read_text().splitlines()[-1].startswith("5120,")
 
 
 def test_the_benchmark_scores_a_trained_policy_beside_the_built_in_planners(trained: Path, tmp_path: Path) -> None:
