@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import warnings
 from pathlib import Path
 from typing import Any
@@ -155,6 +156,27 @@ def test_info_future_is_the_people_s_true_motion() -> None:
     for k in range(1, 11):
         np.testing.assert_allclose(infos[0]["people_future"][:, k - 1], infos[k]["people_keypoints"], atol=1e-4)
     np.testing.assert_allclose(infos[0]["future_times_s"][:3], infos[0]["time_s"] + np.array([0.1, 0.2, 0.3]))
+
+
+def test_a_capture_just_past_a_physics_step_is_taken_at_once() -> None:
+    """A jittered capture time a few nanoseconds past a physics step, inside the step count's rounding slack, is
+    taken then: the step returns instead of waiting for physics that will never run."""
+
+    def timed_out(*_: object) -> None:
+        raise TimeoutError("env.step did not return")
+
+    env = _make()
+    env.reset(seed=0)
+    capture_s = 7 * env._physics_dt_s + 5e-9
+    env._sensor._next_capture_s = capture_s
+    previous = signal.signal(signal.SIGALRM, timed_out)
+    signal.alarm(20)
+    try:
+        env.step(np.zeros(2, dtype=np.float32))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert env._sensor.next_capture_s > capture_s + env._dt_s / 3
 
 
 def test_people_sampled_once_per_step_are_posed_as_sampled_one_time_at_a_time() -> None:

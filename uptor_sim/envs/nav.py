@@ -308,7 +308,7 @@ class HumanNavEnv(gym.Env):
         self._robot.reset()
         self._steps, self._time_s = 0, 0.0
         self._pose_people(0.0)
-        self._capture_due()
+        self._capture_due(0.0)
         self._receive()
         self._goal_distance_m = self._goal_distance()
         self._render_human()
@@ -360,7 +360,8 @@ class HumanNavEnv(gym.Env):
                 self._time_s += steps * self._physics_dt_s
             if capture_s > end_s + _TIME_EPS_S:
                 break
-            self._capture_due()
+            # the capture was the target: take it even where rounding left the physics a hair short of it
+            self._capture_due(max(self._time_s, capture_s))
         self._time_s = end_s
         if self._posed_s != end_s:
             self._pose_people(end_s)
@@ -403,9 +404,9 @@ class HumanNavEnv(gym.Env):
                 self._static_contact |= contacts.static
         self.physics_time_s += time.perf_counter() - start
 
-    def _capture_due(self) -> None:
-        """Take every sensor frame due by now, with true keypoints at each capture time."""
-        while self._sensor.next_capture_s <= self._time_s + _TIME_EPS_S:
+    def _capture_due(self, until_s: float) -> None:
+        """Take every sensor frame due by ``until_s``, with true keypoints at each capture time."""
+        while self._sensor.next_capture_s <= until_s + _TIME_EPS_S:
             capture_s = self._sensor.next_capture_s
             posed = capture_s == self._posed_s
             joints, active = (self._joints, self._active) if posed else self._state_at(capture_s)
