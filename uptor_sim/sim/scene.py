@@ -47,6 +47,7 @@ __all__ = [
     "SCENE_POOL_SIZE",
     "RobotContacts",
     "Scene",
+    "SceneLayout",
     "build_scene",
 ]
 
@@ -73,7 +74,27 @@ class RobotContacts(NamedTuple):
 
 
 @dataclass(eq=False)
-class Scene:
+class SceneLayout:
+    """Where a compiled scene keeps the robot, the people, the static geoms and the cameras (indices into its
+    MuJoCo arrays; see :class:`Scene`). Scenes sharing a pooled model share its layout."""
+
+    robot_body_id: int
+    robot_qpos_adr: np.ndarray
+    robot_qvel_adr: np.ndarray
+    robot_actuator_ids: np.ndarray
+    robot_geom_ids: np.ndarray
+    robot_sensor_site_id: int
+    person_mocap_ids: np.ndarray
+    person_geom_ids: np.ndarray
+    floor_geom_id: int
+    wall_geom_ids: np.ndarray
+    obstacle_geom_ids: np.ndarray
+    tracking_camera_id: int
+    topdown_camera_id: int
+
+
+@dataclass(eq=False)
+class Scene(SceneLayout):
     """A compiled scene and the indices that tie its MuJoCo arrays to the robot and the people.
 
     ``person_mocap_ids`` and ``person_geom_ids`` are ``[P, B]`` (-1 where a person's skeleton has
@@ -88,19 +109,6 @@ class Scene:
     model: mujoco.MjModel
     data: mujoco.MjData
     people: People
-    robot_body_id: int
-    robot_qpos_adr: np.ndarray
-    robot_qvel_adr: np.ndarray
-    robot_actuator_ids: np.ndarray
-    robot_geom_ids: np.ndarray
-    robot_sensor_site_id: int
-    person_mocap_ids: np.ndarray
-    person_geom_ids: np.ndarray
-    floor_geom_id: int
-    wall_geom_ids: np.ndarray
-    obstacle_geom_ids: np.ndarray
-    tracking_camera_id: int
-    topdown_camera_id: int
     _geom_bone: np.ndarray = field(init=False, repr=False)
     _geom_robot: np.ndarray = field(init=False, repr=False)
     _geom_static: np.ndarray = field(init=False, repr=False)
@@ -345,24 +353,6 @@ def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str]) -> np
     return np.asarray([mujoco.mj_name2id(model, kind, n) for n in names], dtype=np.int64)
 
 
-class _Layout(NamedTuple):
-    """Where a compiled scene keeps the robot, the people, the static geoms and the cameras (see :class:`Scene`)."""
-
-    robot_body_id: int
-    robot_qpos_adr: np.ndarray
-    robot_qvel_adr: np.ndarray
-    robot_actuator_ids: np.ndarray
-    robot_geom_ids: np.ndarray
-    robot_sensor_site_id: int
-    person_mocap_ids: np.ndarray
-    person_geom_ids: np.ndarray
-    floor_geom_id: int
-    wall_geom_ids: np.ndarray
-    obstacle_geom_ids: np.ndarray
-    tracking_camera_id: int
-    topdown_camera_id: int
-
-
 @dataclass(eq=False)
 class _Compiled:
     """A compiled model in the pool, with its data, its layout, and the scene using them (a dead reference: none)."""
@@ -370,7 +360,7 @@ class _Compiled:
     structure: Hashable
     model: mujoco.MjModel
     data: mujoco.MjData
-    layout: _Layout
+    layout: SceneLayout
     user: weakref.ref[Scene]
 
 
@@ -391,11 +381,13 @@ def build_scene(scenario: Scenario, people: Sequence[ReplayedPerson] | People) -
         compiled = _take_free(structure)
         if compiled is not None:
             _write_values(compiled, scenario, people)
-            scene = Scene(scenario, compiled.model, compiled.data, people, **compiled.layout._asdict())
+            scene = Scene(
+                **vars(compiled.layout), scenario=scenario, model=compiled.model, data=compiled.data, people=people
+            )
             compiled.user = weakref.ref(scene)
     if compiled is None:
         model, layout = _compile(scenario, people)
-        scene = Scene(scenario, model, mujoco.MjData(model), people, **layout._asdict())
+        scene = Scene(**vars(layout), scenario=scenario, model=model, data=mujoco.MjData(model), people=people)
         with _POOL_LOCK:
             _POOL.append(_Compiled(structure, scene.model, scene.data, layout, weakref.ref(scene)))
             del _POOL[:-SCENE_POOL_SIZE]
@@ -424,7 +416,7 @@ def _take_free(structure: Hashable) -> _Compiled | None:
     return None
 
 
-def _compile(scenario: Scenario, people: People) -> tuple[mujoco.MjModel, _Layout]:
+def _compile(scenario: Scenario, people: People) -> tuple[mujoco.MjModel, SceneLayout]:
     """Compile the scene of ``scenario`` with ``people``: its model and where everything is in it."""
     spec = mujoco.MjSpec()
     spec.modelname = scenario.name
@@ -444,7 +436,7 @@ def _compile(scenario: Scenario, people: People) -> tuple[mujoco.MjModel, _Layou
             mocap_ids[p, b] = model.body_mocapid[body.id]
             geom_ids[p, b] = geom.id
     geom_names = [model.geom(g).name for g in range(model.ngeom)]
-    layout = _Layout(
+    layout = SceneLayout(
         robot_body_id=robot_body,
         robot_qpos_adr=model.jnt_qposadr[joints].astype(np.int64),
         robot_qvel_adr=model.jnt_dofadr[joints].astype(np.int64),
