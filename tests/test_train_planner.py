@@ -40,6 +40,7 @@ def test_a_run_writes_policy_card_logs_checkpoints_and_curve(trained: Path) -> N
     assert "train-planner --algo ppo --timesteps 4096 --envs 2" in metadata["command"]
     card = (trained / "card.md").read_text()
     assert "Env steps: 4096 of 4096" in card and "learning_curve.png" in card
+    assert f"- Code: commit {metadata['commit']}; data: the locomotion clips of the catalog's train split" in card
     assert (trained / "learning_curve.png").stat().st_size > 1000
     rows = (trained / "eval.csv").read_text().splitlines()
     assert rows[0].startswith("timesteps,wall_s,episodes,goal_rate") and [r.split(",")[0] for r in rows[1:]] == [

@@ -76,6 +76,8 @@ def write_card(out: str | Path, metadata: Mapping[str, Any], *, stopped_by_clock
         f"- Env steps: {metadata['timesteps']} of {train['timesteps']} asked"
         + (" (stopped by the --max-minutes wall-clock limit)" if stopped_by_clock else ""),
         f"- Wall time: {metadata['wall_s']:.0f} s; seed {metadata['seed']}; {train['envs']} envs in processes",
+        f"- Code: commit {metadata.get('commit', 'unknown')}; data: the locomotion clips of the catalog's train "
+        "split (CMU subjects and Bandai Namco styles the test split never shows, `docs/data.md`)",
         f"- Scenarios: random `{train['scenario_kind']}` scenarios of the train split; evaluation on "
         f"{train['eval_episodes']} random scenarios of the test split every {train['eval_every']} steps",
         f"- Observation: {encoder['people']} nearest people, {encoder['frames']} frames each, joints "

@@ -30,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from uptor_sim.control.features import EncoderConfig
 from uptor_sim.control.policy import ALGORITHMS, read_metadata, save_policy
 from uptor_sim.errors import UptorSimError
+from uptor_sim.forecast.train import git_commit
 
 __all__ = ["NO_FORECAST", "TRAIN_HISTORY_LEN", "TrainConfig", "evaluate", "make_train_env", "train_planner"]
 
@@ -184,6 +185,7 @@ class _Run:
         self.eval_env = make_train_env(config, "test")
         self.last_eval: dict[str, float] | None = None
         self.stopped_by_clock = False
+        self.commit = git_commit()
 
     @property
     def wall_s(self) -> float:
@@ -195,6 +197,7 @@ class _Run:
             "wall_s": round(self.wall_s, 1),
             "seed": self.config.seed,
             "command": self.command,
+            "commit": self.commit,
             "train_config": self.config.model_dump(mode="json"),
             "eval": self.last_eval,
         }
