@@ -15,7 +15,7 @@ import pytest
 from uptor_sim.cli import main
 from uptor_sim.control.policy import load_policy, read_metadata
 from uptor_sim.errors import UptorSimError
-from uptor_sim.rl.train import TrainConfig, train_planner
+from uptor_sim.rl.train import TrainConfig, make_train_env, train_planner
 
 pytestmark = [pytest.mark.data, pytest.mark.slow]
 
@@ -82,3 +82,9 @@ def test_bad_settings_fail_before_any_work(tmp_path: Path, capsys: pytest.Captur
     assert "unknown nav17 joints" in capsys.readouterr().err
     assert main(["train-planner", "--forecast", "no_such_predictor", "--out", str(tmp_path / "y")]) == 2
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+@pytest.mark.parametrize(("forecast", "future_steps"), [("none", 0), ("constant_velocity", 0), ("oracle", 20)])
+def test_training_envs_carry_the_true_future_only_for_an_oracle_forecast(forecast: str, future_steps: int) -> None:
+    _, info = make_train_env(TrainConfig(forecast=forecast)).reset(seed=0)
+    assert info["people_future"].shape[1] == future_steps

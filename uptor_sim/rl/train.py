@@ -34,6 +34,8 @@ from uptor_sim.forecast.train import git_commit
 
 __all__ = ["NO_FORECAST", "TRAIN_HISTORY_LEN", "TrainConfig", "evaluate", "make_train_env", "train_planner"]
 
+ORACLE_FORECASTS = ("oracle", "oracle_privileged")  # forecasts read from the env's info (its true future)
+TRUE_FUTURE_S = 2.0  # the true future an oracle forecast reads, as far as HumanNavEnv gives it by default
 NO_FORECAST = "none"  # --forecast none: the observation holds no forecast (the predictor `none` is zero_velocity)
 TRAIN_HISTORY_LEN = 16  # one second of sensor history at 15 Hz, as the benchmark's episodes keep
 TRAIN_MAX_PEOPLE = 5  # the most people a random scenario holds
@@ -75,12 +77,20 @@ class TrainConfig(BaseModel):
 
 
 def make_train_env(config: TrainConfig, split: Literal["train", "test"] = "train") -> Any:
-    """One random-scenario env of ``config``'s kind and split, behind the flat observation of its encoder."""
+    """One random-scenario env of ``config``'s kind and split, behind the flat observation of its encoder.
+
+    Its ``info`` carries the people's true future only for an oracle forecast, the one reader of it (the rest
+    of training never looks: computing and pickling it would cost every step)."""
     from uptor_sim.envs.nav import HumanNavEnv
     from uptor_sim.envs.wrappers import EgocentricObservation
 
+    needs_future = config.forecast in ORACLE_FORECASTS
     env = HumanNavEnv(
-        scenario_kind=config.scenario_kind, split=split, max_people=TRAIN_MAX_PEOPLE, history_len=TRAIN_HISTORY_LEN
+        scenario_kind=config.scenario_kind,
+        split=split,
+        max_people=TRAIN_MAX_PEOPLE,
+        history_len=TRAIN_HISTORY_LEN,
+        info_future_s=TRUE_FUTURE_S if needs_future else 0.0,
     )
     return EgocentricObservation(env, config=config.encoder())
 
