@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from uptor_sim.cli import main
+from uptor_sim.errors import ConfigError
 from uptor_sim.forecast.dataset import load_phased
 from uptor_sim.forecast.predictor import load_checkpoint
 from uptor_sim.forecast.train import TrainSettings, train
@@ -40,6 +41,18 @@ def trained(data_root: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
         val_clips=val_clips,
     )
     return out, resumed.log
+
+
+def test_a_batch_larger_than_the_training_windows_is_refused(data_root: Path, tmp_path: Path) -> None:
+    from uptor_sim.motion.sources import catalog
+
+    entries = {e.clip_id: e for e in catalog("all", locomotion_only=True, root=data_root)}
+    train_clips = load_phased([entries[i] for i in TRAIN_IDS], "nav-2s")
+    val_clips = load_phased([entries[VAL_IDS[0]]], "nav-2s")
+    settings = TrainSettings(epochs=1, batch_size=100_000, warmup_steps=1, seed=1)
+    with pytest.raises(ConfigError, match=r"batch_size: 100000 is more than the [0-9]+ training windows"):
+        train(settings, tmp_path / "run", progress=False, train_clips=train_clips, val_clips=val_clips)
+    assert not (tmp_path / "run" / "last.pt").exists()
 
 
 def test_training_writes_resumable_checkpoints(trained: tuple[Path, list[dict]]) -> None:

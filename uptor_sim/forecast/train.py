@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from uptor_sim.errors import CheckpointError, UptorSimError
+from uptor_sim.errors import CheckpointError, ConfigError, UptorSimError
 from uptor_sim.forecast.dataset import (
     Augmentation,
     ForecastDataset,
@@ -254,6 +254,11 @@ def train(
     device = parallel.device(_device(settings.device))
     protocol = get_protocol(settings.protocol)
     train_set, val_set = _datasets(settings, train_clips, val_clips)
+    if len(train_set) < settings.batch_size:  # every batch is full (drop_last): there would be nothing to train on
+        raise ConfigError(
+            f"batch_size: {settings.batch_size} is more than the {len(train_set)} training windows; "
+            "use a smaller batch or more clips"
+        )
     config = settings.model_config()
     torch.manual_seed(settings.seed)
     model = UPTor(config, train_set.skeleton).to(device)
