@@ -372,9 +372,10 @@ class HumanNavEnv(gym.Env):
         capture_s = self._sensor.next_capture_s
         posed = [capture_s, end_s] if capture_s < end_s else [end_s]
         future = [end_s + self._future_steps * self._dt_s] if self._future_steps else []
-        joints, active = self._people.states_at(np.asarray(posed + future))
+        times = posed + future
+        joints, active = self._people.states_at(np.asarray(times))
         pos, quat = self._people.bone_poses(joints[: len(posed)])
-        self._prefetched = {t: (joints[i], active[i]) for i, t in enumerate(posed + future)}
+        self._prefetched = {t: (joints[i], active[i]) for i, t in enumerate(times)}
         self._prefetched_poses = {t: (pos[i], quat[i]) for i, t in enumerate(posed)}
 
     def _state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -367,18 +367,7 @@ class _Placement(NamedTuple):
     heading_rad: float
 
 
-@functools.lru_cache(maxsize=PERSON_CACHE_SIZE)
-def _placed(
-    clip: MotionClip,
-    x: float,
-    y: float,
-    heading_rad: float,
-    on_end: OnEnd,
-    time_offset_s: float,
-    skeleton: Literal["nav17", "native"],
-    speed_scale: float,
-) -> ReplayedPerson:
-    return ReplayedPerson(clip, _Placement(x, y, heading_rad), on_end, time_offset_s, skeleton, speed_scale)
+_placed = functools.lru_cache(maxsize=PERSON_CACHE_SIZE)(ReplayedPerson)  # keyed by its (hashable) arguments
 
 
 def placed_person(
@@ -394,7 +383,8 @@ def placed_person(
     A random scenario places each person while it is drawn (to size the arena) and again when its scene is
     built; both get the same (immutable) person. The key is the clip object and the exact numbers.
     """
-    return _placed(clip, placement.x, placement.y, placement.heading_rad, on_end, time_offset_s, skeleton, speed_scale)
+    plain = _Placement(placement.x, placement.y, placement.heading_rad)
+    return _placed(clip, plain, on_end, time_offset_s, skeleton, speed_scale)
 
 
 @functools.lru_cache(maxsize=16)
